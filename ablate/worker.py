@@ -26,7 +26,7 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
-from ablate import __version__, settings
+from ablate import __version__, runtime, settings
 
 EXIT_IDLE = 0
 EXIT_RECYCLE = 75
@@ -177,6 +177,8 @@ def serve(db_url: str, name: str | None = None, cpu: int | None = None, filter=N
 
     store = open_store(db_url)
     worker = Worker(store, name or default_name(), checkpoint_root(db_url), filter, options)
+    print(f"{worker.name}: pid {os.getpid()}, cpu {'any' if cpu is None else cpu}, "
+          f"memory allocator {runtime.loaded()}", flush=True)
     worker.install_signal_handlers()
     try:
         return worker.serve()

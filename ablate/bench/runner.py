@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+from ablate import runtime
 from ablate.bench import Figure, Skipped
 
 
@@ -33,6 +34,7 @@ def machine_info() -> dict:
     except Exception:  # noqa: BLE001 - informational only
         pass
     info["device"] = _jax_device()
+    info["allocator"] = runtime.loaded()  # the suites' processes inherit it (ablate.runtime)
     info["load_average"] = os.getloadavg()
     return info
 

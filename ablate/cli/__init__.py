@@ -11,7 +11,7 @@ import sys
 
 import typer
 
-from ablate import __version__
+from ablate import __version__, runtime
 from ablate.errors import UserError
 
 app = typer.Typer(
@@ -71,7 +71,14 @@ def _is_usage_error(error: Exception) -> bool:
 
 
 def main(argv: list[str] | None = None) -> None:
-    argv = sys.argv[1:] if argv is None else argv
+    """The `ablate` executable (argv None: the real command line) or a test's call (argv given)."""
+    if argv is None:
+        argv = sys.argv[1:]
+        if argv and argv[0] in runtime.TRAINING_COMMANDS:
+            try:
+                runtime.reexecute_with_allocator(argv)  # returns when nothing needs to change
+            except runtime.AllocatorError as error:
+                fail(str(error))
     command = typer.main.get_command(app)
     try:
         result = command.main(args=argv or ["--help"], prog_name="ablate", standalone_mode=False)

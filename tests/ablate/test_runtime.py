@@ -1,0 +1,121 @@
+"""The allocator of training processes (ablate.runtime): chosen from $ABLATE_ALLOCATOR and the machine,
+applied by re-executing the commands that train, and worth it: XLA's large temporaries stop faulting."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from ablate import runtime
+
+ROOT = Path(__file__).resolve().parents[2]
+TCMALLOC = runtime.library("tcmalloc")
+needs_tcmalloc = pytest.mark.skipif(TCMALLOC is None, reason="libtcmalloc-minimal4 is not installed (.ci/run installs it)")
+
+
+def test_unknown_allocator_is_a_user_error():
+    with pytest.raises(runtime.AllocatorError, match="ABLATE_ALLOCATOR='tcmaloc': expected one of tcmalloc"):
+        runtime.choose({"ABLATE_ALLOCATOR": "tcmaloc"})
+
+
+def test_system_allocator_needs_no_library():
+    assert runtime.choose({"ABLATE_ALLOCATOR": "system"}) == ("system", None)
+    assert runtime.choose({"ABLATE_ALLOCATOR": " System "}) == ("system", None)
+
+
+def test_missing_library_names_the_package(monkeypatch, tmp_path):
+    monkeypatch.setattr(runtime, "_LIBRARY_DIRS", (str(tmp_path),))
+    monkeypatch.setattr(runtime.ctypes.util, "find_library", lambda name: None)
+    with pytest.raises(runtime.AllocatorError, match="apt install libjemalloc2, or set ABLATE_ALLOCATOR=system"):
+        runtime.choose({"ABLATE_ALLOCATOR": "jemalloc"})
+    assert runtime.choose({}) == ("system", None)  # nothing installed, nothing asked: glibc's
+
+
+@needs_tcmalloc
+def test_default_is_tcmalloc_when_installed():
+    assert runtime.choose({}) == ("tcmalloc", TCMALLOC)
+
+
+def test_preload_environment_puts_the_library_first_once():
+    env = runtime.preload_environment({"LD_PRELOAD": "/x/a.so /lib/t.so", "HOME": "/h"}, "/lib/t.so")
+    assert env == {"LD_PRELOAD": "/lib/t.so:/x/a.so", "HOME": "/h"}
+    assert runtime.preload_environment({}, "/lib/t.so")["LD_PRELOAD"] == "/lib/t.so"
+
+
+def test_loaded_reads_the_process_maps(tmp_path):
+    maps = tmp_path / "maps"
+    maps.write_text("7f00-7f01 r-xp 0 08:01 1 /usr/lib/x86_64-linux-gnu/libjemalloc.so.2\n")
+    assert runtime.loaded(str(maps)) == "jemalloc"
+    maps.write_text("7f00-7f01 r-xp 0 08:01 1 /usr/lib/x86_64-linux-gnu/libc.so.6\n")
+    assert runtime.loaded(str(maps)) == "system"
+    assert runtime.loaded() == "system" or os.environ.get("LD_PRELOAD")  # pytest itself was not re-executed
+
+
+def _worker(tmp_path: Path, **env: str) -> str:
+    environ = {key: value for key, value in os.environ.items()
+               if key not in ("LD_PRELOAD", "_ABLATE_ALLOCATOR_REEXECUTED", "ABLATE_ALLOCATOR")}
+    done = subprocess.run([sys.executable, "-m", "ablate", "worker", "--db", f"sqlite:///{tmp_path / 'a.db'}"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120, env={**environ, **env})
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
+@needs_tcmalloc
+def test_worker_reexecutes_itself_with_tcmalloc_keeping_its_pid(tmp_path):
+    out = _worker(tmp_path)
+    line = next(line for line in out.splitlines() if "memory allocator" in line)
+    name, rest = line.split(": ", 1)
+    assert rest.endswith("memory allocator tcmalloc")
+    assert name.endswith(":" + rest.split()[1].rstrip(","))  # the name (host:pid) was made before the exec
+
+
+def test_worker_keeps_the_system_allocator_when_asked(tmp_path):
+    assert _worker(tmp_path, ABLATE_ALLOCATOR="system").strip().endswith("memory allocator system")
+
+
+def test_bad_allocator_variable_exits_2_with_one_line(tmp_path):
+    environ = {**os.environ, "ABLATE_ALLOCATOR": "bogus"}
+    done = subprocess.run([sys.executable, "-m", "ablate", "worker", "--db", f"sqlite:///{tmp_path / 'a.db'}"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60, env=environ)
+    assert done.returncode == 2
+    assert done.stderr.strip() == "error: ABLATE_ALLOCATOR='bogus': expected one of tcmalloc, jemalloc, system"
+    assert not (tmp_path / "a.db").exists()
+
+
+FAULTS_PER_CALL = textwrap.dedent("""
+    import resource
+    import jax, jax.numpy as jnp
+
+    @jax.jit
+    def step(x):  # a 64 MB temporary per call: above glibc's 32 MB mmap ceiling
+        h = jnp.tanh(x @ x.T)
+        return jnp.sum(jnp.tanh(h @ x) ** 2)
+
+    x = jnp.ones((4096, 256)) * 1e-3
+    step(x).block_until_ready()
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(4):
+        step(x).block_until_ready()
+    print((resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 4)
+""")
+
+
+@needs_tcmalloc
+def test_tcmalloc_stops_xla_temporaries_from_faulting_on_every_call():
+    def faults(preload: str | None) -> float:
+        environ = {key: value for key, value in os.environ.items() if key != "LD_PRELOAD"}
+        if preload:
+            environ["LD_PRELOAD"] = preload
+        done = subprocess.run([sys.executable, "-c", FAULTS_PER_CALL], capture_output=True, text=True,
+                              timeout=120, env=environ)
+        assert done.returncode == 0, done.stderr
+        return float(done.stdout.strip().splitlines()[-1])
+
+    glibc, tcmalloc = faults(None), faults(TCMALLOC)
+    assert glibc > 1000  # fresh pages every call (2,560 measured here)
+    assert tcmalloc < glibc / 20
