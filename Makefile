@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml
 	@echo "installing ablate and its dependencies into $(VENV) (about a minute the first time)"
 	@$(BIN)/python -m pip install -q --disable-pip-version-check --upgrade pip 2>&1 | $(QUIET)
 	@PYTHONWARNINGS=ignore $(BIN)/python -m pip install -q --disable-pip-version-check -e ".[dev,postgres,slurm,rlu]" 2>&1 | $(QUIET)
-	@ls /usr/lib/*-linux-gnu/libtcmalloc_minimal.so.4 /usr/lib64/libtcmalloc_minimal.so.4 >/dev/null 2>&1 || \
+	@$(BIN)/python -c "import sys; from ablate import runtime; sys.exit(runtime.library('tcmalloc') is None)" || \
 		echo "note: tcmalloc is not installed; CQL-sized updates train 5-15% faster with it (apt install libtcmalloc-minimal4)"
 	@touch $(STAMP)
 
