@@ -21,8 +21,8 @@ from pathlib import Path
 
 VARIABLE = "ABLATE_ALLOCATOR"
 CHOICES = ("tcmalloc", "jemalloc", "system")
-# the commands whose processes run JAX programs (or start processes that do)
-TRAINING_COMMANDS = frozenset({"run", "worker", "bench", "data"})
+# the commands whose processes run JAX programs (or start processes that do), as leading words of argv
+TRAINING_COMMANDS = (("run",), ("worker",), ("bench",), ("data", "make"))
 _LIBRARIES = {"tcmalloc": ("libtcmalloc_minimal.so.4", "libtcmalloc.so.4"), "jemalloc": ("libjemalloc.so.2",)}
 _FIND_NAMES = {"tcmalloc": ("tcmalloc_minimal", "tcmalloc"), "jemalloc": ("jemalloc",)}
 _PACKAGES = {"tcmalloc": "libtcmalloc-minimal4", "jemalloc": "libjemalloc2"}
@@ -84,6 +84,11 @@ def preload_environment(environ: Mapping[str, str], library_path: str) -> dict[s
     others = [item for item in environ.get("LD_PRELOAD", "").replace(" ", ":").split(":")
               if item and item != library_path]
     return {**environ, "LD_PRELOAD": ":".join([library_path, *others])}
+
+
+def trains(argv: Sequence[str]) -> bool:
+    """Whether the command line `argv` (without the program name) is one of TRAINING_COMMANDS."""
+    return any(tuple(argv[:len(command)]) == command for command in TRAINING_COMMANDS)
 
 
 def reexecute_with_allocator(argv: Sequence[str]) -> None:

@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> None:
     """The `ablate` executable (argv None: the real command line) or a test's call (argv given)."""
     if argv is None:
         argv = sys.argv[1:]
-        if argv and argv[0] in runtime.TRAINING_COMMANDS:
+        if runtime.trains(argv):
             try:
                 runtime.reexecute_with_allocator(argv)  # returns when nothing needs to change
             except runtime.AllocatorError as error:

@@ -47,6 +47,13 @@ def test_preload_environment_puts_the_library_first_once():
     assert runtime.preload_environment({}, "/lib/t.so")["LD_PRELOAD"] == "/lib/t.so"
 
 
+def test_only_the_commands_that_train_are_reexecuted():
+    assert runtime.trains(["run", "--workers", "2"]) and runtime.trains(["worker", "--wait"])
+    assert runtime.trains(["bench", "agents"]) and runtime.trains(["data", "make", "dmc:cartpole-swingup"])
+    assert not runtime.trains(["data", "list"]) and not runtime.trains(["data"])
+    assert not runtime.trains(["status"]) and not runtime.trains([])
+
+
 def test_loaded_reads_the_process_maps(tmp_path):
     maps = tmp_path / "maps"
     maps.write_text("7f00-7f01 r-xp 0 08:01 1 /usr/lib/x86_64-linux-gnu/libjemalloc.so.2\n")
