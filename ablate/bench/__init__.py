@@ -7,10 +7,26 @@ a noisy shared machine.
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import statistics
 import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
+
+
+def in_fresh_process(fn: Callable, *args, core: int | None = None):
+    """fn(*args) in a fresh spawned interpreter, pinned to `core` (when given) before anything there imports
+    JAX (XLA sizes its thread pool from the affinity mask); returns fn's result, or re-raises its exception."""
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"), initializer=_pin,
+                             initargs=(core,)) as pool:
+        return pool.submit(fn, *args).result()
+
+
+def _pin(core: int | None) -> None:
+    if core is not None:
+        os.sched_setaffinity(0, {core})
 
 
 class Skipped(Exception):  # noqa: N818 - a suite raises it to say why it has nothing to measure here

@@ -16,11 +16,10 @@ on a shared machine noise only ever slows a run down.
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import time
 
-from ablate.bench import Figure, figure
+from ablate.bench import Figure, figure, in_fresh_process
 
 BENCH = "agents"
 OBS_DIM, ACT_DIM, BATCH = 17, 6, 256
@@ -32,19 +31,8 @@ DATASET_SIZE = 100_000
 
 def run(quick: bool) -> list[Figure]:
     core = _idlest_core()
-    context = multiprocessing.get_context("spawn")
-    receive, send = context.Pipe(duplex=False)
-    worker = context.Process(target=_measure_in_pinned_process, args=(core, quick, send), daemon=True)
     load_before = os.getloadavg()[0]
-    worker.start()
-    send.close()
-    try:
-        rows = receive.recv()
-    except EOFError:
-        rows = None
-    worker.join()
-    if rows is None or worker.exitcode != 0:
-        raise RuntimeError(f"the pinned agents benchmark process failed (exit code {worker.exitcode})")
+    rows = in_fresh_process(_measure, core, quick, core=core)
     figures = [figure(BENCH, "load_before", load_before, "procs"), figure(BENCH, "load_after", os.getloadavg()[0], "procs")]
     figures += [figure(BENCH, name, value, unit, goal, low, high) for name, value, unit, goal, low, high in rows]
     return figures
@@ -70,14 +58,6 @@ def _idlest_core(window: float = 0.5) -> int:
     except (OSError, ValueError, IndexError):
         return allowed[-1]
     return max(allowed, key=lambda core: (after.get(core, 0) - before.get(core, 0), core))
-
-
-def _measure_in_pinned_process(core: int, quick: bool, send) -> None:
-    os.sched_setaffinity(0, {core})
-    try:
-        send.send(_measure(core, quick))
-    finally:
-        send.close()
 
 
 def _best_of(fn, repeats: int, min_cpu_share: float = 0.9) -> tuple[float, float, float]:

@@ -18,10 +18,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 
-from ablate.bench import Figure, figure
+from ablate.bench import Figure, figure, in_fresh_process
 
 BENCH = "eval"
 EPISODES = 100
@@ -53,24 +51,16 @@ def run(quick: bool) -> list[Figure]:
 
 
 def _in_pinned_process(episodes: int, repeats: int, async_dispatch: bool) -> dict[str, float]:
-    core = max(os.sched_getaffinity(0))
-    with ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=_pin,
-                             initargs=(core, async_dispatch)) as pool:
-        return pool.submit(_measure_eval, episodes, repeats).result()
+    return in_fresh_process(_measure_eval, episodes, repeats, async_dispatch, core=max(os.sched_getaffinity(0)))
 
 
-def _pin(core: int, async_dispatch: bool) -> None:
-    os.sched_setaffinity(0, {core})  # before jax starts its threads
+def _measure_eval(episodes: int, repeats: int, async_dispatch: bool) -> dict[str, float]:
     import jax
+    import numpy as np
 
     # Off: a small policy call runs in the calling thread instead of handing off to (and waking) a worker
     # thread, which on a busy core can cost a millisecond per lockstep step.
     jax.config.update("jax_cpu_enable_async_dispatch", async_dispatch)
-
-
-def _measure_eval(episodes: int, repeats: int) -> dict[str, float]:
-    import jax
-    import numpy as np
 
     from ablate.envs.quiet import quiet_mujoco
 

@@ -15,9 +15,7 @@ Runs only when JAX sees a GPU (else the suite is skipped). In a fresh process on
 
 from __future__ import annotations
 
-import multiprocessing
-
-from ablate.bench import Figure, Skipped, figure
+from ablate.bench import Figure, Skipped, figure, in_fresh_process
 
 BENCH = "gpu"
 PRESETS = ("bc", "td3_bc", "sac", "cql", "cql_plus", "crr", "crr_plus", "iql", "iql_nonjoint", "onestep")
@@ -29,9 +27,7 @@ CHUNK = 2_000
 
 
 def run(quick: bool) -> list[Figure]:
-    context = multiprocessing.get_context("spawn")
-    with context.Pool(1) as pool:
-        rows = pool.apply(_measure, (quick,))
+    rows = in_fresh_process(_measure, quick)
     if rows is None:
         raise Skipped("JAX sees no GPU")
     return [figure(BENCH, name, value, unit, goal, low, high) for name, value, unit, goal, low, high in rows]

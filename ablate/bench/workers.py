@@ -19,7 +19,6 @@ The data is a D4RL-format file of random HalfCheetah-v5 episodes (obs 17, act 6)
 from __future__ import annotations
 
 import itertools
-import multiprocessing
 import os
 import statistics
 import subprocess
@@ -28,7 +27,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from ablate.bench import Figure, figure
+from ablate.bench import Figure, figure, in_fresh_process
 
 BENCH = "workers"
 PRESET = "td3_bc"
@@ -76,9 +75,8 @@ def _plan(url: str, text: str) -> None:
         commit(build_plan(text, "bench.yaml"), store)
 
 
-def _reference(core: int, dataset: str, steps: int, chunk: int, quick: bool, send) -> None:
+def _reference(dataset: str, steps: int, chunk: int, quick: bool) -> list[float]:
     """In a fresh pinned process: the agent alone on the job's data, fused chunks as long as the job's."""
-    os.sched_setaffinity(0, {core})
     import jax
 
     from ablate.data import load_dataset
@@ -99,22 +97,10 @@ def _reference(core: int, dataset: str, steps: int, chunk: int, quick: bool, sen
         state, _ = agent.train_chunk(state, batch, jax.random.fold_in(key, i), chunk)
         jax.block_until_ready(state)
         rates.append(chunk / (time.perf_counter() - start))
-    send.send(rates)
-    send.close()
+    return rates
 
 
-def _in_process(target, *args):
-    context = multiprocessing.get_context("spawn")
-    receive, send = context.Pipe(duplex=False)
-    process = context.Process(target=target, args=(*args, send), daemon=True)
-    process.start()
-    send.close()
-    result = receive.recv()
-    process.join()
-    return result
-
-
-def _startup(core: int, url: str, home: str, send) -> None:
+def _startup(core: int, url: str, home: str) -> float:
     """In a fresh pinned process: one worker runs two jobs of the same shapes; the second's start-up cost."""
     os.environ["ABLATE_HOME"] = home
     from ablate.worker import Worker, WorkerOptions, checkpoint_root, configure_process
@@ -131,8 +117,7 @@ def _startup(core: int, url: str, home: str, send) -> None:
         worker.serve()
         second = worker.trainer.timings[1]
     later = statistics.median(second["chunks"][1:]) if len(second["chunks"]) > 1 else 0.0
-    send.send(second["prepare"] + max(0.0, second["chunks"][0] - later))
-    send.close()
+    return second["prepare"] + max(0.0, second["chunks"][0] - later)
 
 
 def _pool_rate(url: str, sweep: str) -> tuple[float, list[float]]:
@@ -176,7 +161,7 @@ def run(quick: bool) -> list[Figure]:
         _plan(url, _sweep_text("pool", dataset, workers, steps, eval_every, quick))
         _plan(url, _sweep_text("startup", dataset, 2, 2 * 1_000, 1_000, quick).replace("seeds: 2", "seeds: [100, 101]"))
         env = {**os.environ, "ABLATE_HOME": str(root / "home")}
-        reference = _in_process(_reference, cores[0], name, reference_steps, eval_every, quick)
+        reference = in_fresh_process(_reference, name, reference_steps, eval_every, quick, core=cores[0])
         started, steal_before = time.perf_counter(), _steal_ticks()
         done = subprocess.run([sys.executable, "-m", "ablate", "run", "--workers", str(workers), "--db", url,
                                "--sweep", "pool", "--plain"], env=env, capture_output=True, text=True)
@@ -184,7 +169,7 @@ def run(quick: bool) -> list[Figure]:
         if done.returncode != 0:
             raise RuntimeError(f"ablate run failed ({done.returncode}):\n{done.stdout}\n{done.stderr}")
         pool, per_job = _pool_rate(url, "pool")
-        startup = _in_process(_startup, cores[0], url, str(root / "home"))
+        startup = in_fresh_process(_startup, cores[0], url, str(root / "home"), core=cores[0])
     ref = statistics.median(reference)
     return [
         figure(BENCH, "reference_steps_per_s", ref, "steps/s", low=min(reference), high=max(reference)),
