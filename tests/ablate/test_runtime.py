@@ -124,5 +124,7 @@ def test_tcmalloc_stops_xla_temporaries_from_faulting_on_every_call():
         return float(done.stdout.strip().splitlines()[-1])
 
     glibc, tcmalloc = faults(None), faults(TCMALLOC)
-    assert glibc > 1000  # fresh pages every call (2,560 measured here)
+    # How many faults a fresh 64 MB mapping costs depends on the kernel (folio and huge-page sizes): 2,560 per
+    # call on the development VM, 769 on CI's. tcmalloc keeps the block mapped, so it costs (almost) none.
+    assert glibc > 200
     assert tcmalloc < glibc / 20
