@@ -51,7 +51,8 @@ def conservative_penalty(q_data, q_random, q_current, q_next, log_prob_current, 
 
 
 def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
-    policy, critic = sac.networks(choices, act_dim)
+    # the critics' gradients flow back through (1 + 3 n_actions) x B rows: fastest features first
+    policy, critic = sac.networks(choices, act_dim, features_first_critics=True)
     target_entropy = -float(act_dim)
     n_actions = choices["cql.n_actions"]
     lagrange = choices["cql.lagrange"]

@@ -6,8 +6,6 @@ Structural choices arrive as a `NetSpec` (hashable, static); nothing here reads 
 
 from __future__ import annotations
 
-import functools
-import itertools
 import math
 from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple
@@ -17,6 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from agents.distributions import ClippedGaussian, SquashedGaussian
+from agents.layers import Dense, FeaturesFirstLayerNorm
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # bounds of every Gaussian policy's log-std
 
@@ -64,60 +63,16 @@ def kernel_inits(init: str) -> tuple[Callable, Callable]:
     raise ValueError(f"unknown init {init!r}")
 
 
-class Dense(nn.Module):
-    """concat(inputs) @ kernel + bias, with one kernel of sum(input widths) rows (flax's Dense parameters).
-
-    Inputs broadcast against each other's leading axes. When they differ (N sampled actions for each of B
-    states) each input meets its own rows of the kernel, so a state's projection is computed once, not once
-    per action; `broadcast_leading` then spreads it over the actions.
-    """
-
-    features: int
-    kernel_init: Callable
-
-    @nn.compact
-    def __call__(self, *inputs: jnp.ndarray) -> jnp.ndarray:
-        widths = [x.shape[-1] for x in inputs]
-        kernel = self.param("kernel", self.kernel_init, (sum(widths), self.features))
-        bias = self.param("bias", nn.initializers.zeros, (self.features,))
-        if len({x.shape[:-1] for x in inputs}) == 1:
-            return jnp.concatenate(inputs, axis=-1) @ kernel + bias
-        rows = [0, *itertools.accumulate(widths)]
-        projections = [x @ kernel[start:stop] for x, start, stop in zip(inputs, rows, rows[1:], strict=False)]
-        shape = jnp.broadcast_shapes(*(p.shape for p in projections))
-        return sum(broadcast_leading(p, shape) for p in projections) + bias
-
-
-@functools.partial(jax.custom_vjp, nondiff_argnums=(1,))
-def broadcast_leading(x: jnp.ndarray, shape: tuple[int, ...]) -> jnp.ndarray:
-    """x broadcast to `shape` by adding leading axes. Its gradient sums over them with a loop of slice
-    additions: XLA's CPU backend runs that ~10x faster than its reduce over a middle axis (55 ms -> 4 ms
-    for [2, 151, 256, 256] over axis 1, measured here)."""
-    return jnp.broadcast_to(x, shape)
-
-
-def _broadcast_leading_fwd(x, shape):
-    return jnp.broadcast_to(x, shape), x.shape
-
-
-def _broadcast_leading_bwd(shape, x_shape, g):
-    extra = g.ndim - len(x_shape)
-    if extra:
-        g = g.reshape((-1,) + g.shape[extra:])
-        g = jax.lax.fori_loop(1, g.shape[0], lambda i, total: total + g[i], g[0])
-    stretched = tuple(i for i, (n, m) in enumerate(zip(x_shape, g.shape, strict=True)) if n == 1 and m != 1)
-    return (g.sum(axis=stretched, keepdims=True) if stretched else g,)
-
-
-broadcast_leading.defvjp(_broadcast_leading_fwd, _broadcast_leading_bwd)
-
-
 class MLP(nn.Module):
-    """Dense -> [LayerNorm] -> activation for each hidden layer, then a linear output layer. Called with
-    several inputs, the first layer reads their concatenation (see Dense)."""
+    """Dense -> [LayerNorm] -> activation for each hidden layer, then a linear output layer, on inputs and
+    outputs of [...rows, width]. Called with several inputs, the first layer reads their concatenation
+    (see layers.Dense). With features_first the activations inside are [width, ...rows] (see agents.layers:
+    faster where gradients flow back through many rows); only the narrow inputs and outputs are transposed.
+    """
 
     spec: NetSpec
     out_dim: int
+    features_first: bool = False
 
     @nn.compact
     def __call__(self, *inputs: jnp.ndarray) -> jnp.ndarray:
@@ -126,13 +81,17 @@ class MLP(nn.Module):
         n_hidden = len(self.spec.hidden_dims)
         widths = (*self.spec.hidden_dims, self.out_dim)
         inits = (hidden_init,) * n_hidden + (last_init,)
-        x = Dense(widths[0], inits[0], name="Dense_0")(*inputs)
+        first = self.features_first
+        layer_norm = FeaturesFirstLayerNorm if first else nn.LayerNorm
+        if first:
+            inputs = tuple(jnp.moveaxis(x, -1, 0) for x in inputs)
+        x = Dense(widths[0], inits[0], first, name="Dense_0")(*inputs)
         for i in range(1, n_hidden + 1):
             if self.spec.layer_norm:
-                x = nn.LayerNorm(name=f"LayerNorm_{i - 1}")(x)
+                x = layer_norm(name=f"LayerNorm_{i - 1}")(x)
             x = activation(x)
-            x = nn.Dense(widths[i], kernel_init=inits[i], name=f"Dense_{i}")(x)
-        return x
+            x = Dense(widths[i], inits[i], first, name=f"Dense_{i}")(x)
+        return jnp.moveaxis(x, 0, -1) if first else x
 
 
 class Critic(nn.Module):
@@ -140,23 +99,25 @@ class Critic(nn.Module):
 
     Observations broadcast against actions with extra leading axes ([B, obs] with [N, B, act]): N sampled
     actions per state need no copies of the states, and the states' part of the first layer is computed
-    once per state.
+    once per state. `features_first` picks the layout of the activations (see agents.layers), not the
+    function: the parameters and values are the same either way.
     """
 
     spec: NetSpec
+    features_first: bool = False
 
     @nn.compact
     def __call__(self, observations: jnp.ndarray, actions: jnp.ndarray | None = None) -> jnp.ndarray:
         inputs = (observations,) if actions is None else (observations, actions)
-        return MLP(self.spec, 1)(*inputs)[..., 0]
+        return MLP(self.spec, 1, self.features_first)(*inputs)[..., 0]
 
 
-def critic_ensemble(spec: NetSpec, n: int) -> nn.Module:
+def critic_ensemble(spec: NetSpec, n: int, features_first: bool = False) -> nn.Module:
     """n critics as one module vmapped over stacked parameters: outputs gain a leading axis of size n and all
     members share one batched matmul per layer. Parameters have the single critic's tree with a leading n."""
     ensemble = nn.vmap(Critic, variable_axes={"params": 0}, split_rngs={"params": True},
                        in_axes=None, out_axes=0, axis_size=n)
-    return ensemble(spec)
+    return ensemble(spec, features_first)
 
 
 def member(params: Any, index: int) -> Any:

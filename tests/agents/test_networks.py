@@ -46,12 +46,32 @@ def by_hand(params, x, spec):
 
 @pytest.mark.parametrize("activation", ["relu", "elu"])
 @pytest.mark.parametrize("layer_norm", [False, True])
-def test_mlp_is_dense_then_layer_norm_then_activation(activation, layer_norm):
+@pytest.mark.parametrize("features_first", [False, True])
+def test_mlp_is_dense_then_layer_norm_then_activation(activation, layer_norm, features_first):
     spec = NetSpec((32, 16), activation, layer_norm, "ort-1.41")
     params = mlp_params(spec)
-    x = jax.random.normal(jax.random.key(1), (5, OBS))
-    np.testing.assert_allclose(MLP(spec, ACT).apply({"params": params}, x), by_hand(params, x, spec),
-                               rtol=2e-4, atol=2e-5)
+    x = jax.random.normal(jax.random.key(1), (3, 5, OBS))
+    np.testing.assert_allclose(MLP(spec, ACT, features_first).apply({"params": params}, x),
+                               by_hand(params, x, spec), rtol=2e-4, atol=2e-5)
+
+
+def test_both_layouts_have_the_same_values_and_gradients():
+    """Features first is a layout, not a function: same parameters, same Q, same gradients with respect to
+    the parameters and to the actions (the actor's), with states broadcast over sampled actions."""
+    spec = NetSpec((32, 32), "elu", True, "lecun")
+    rows, features = critic_ensemble(spec, 2), critic_ensemble(spec, 2, features_first=True)
+    obs, act = jax.random.normal(jax.random.key(0), (5, OBS)), jax.random.uniform(jax.random.key(1), (3, 5, ACT))
+    params = rows.init(jax.random.key(2), obs, act[0])["params"]
+    assert jax.tree.structure(params) == jax.tree.structure(features.init(jax.random.key(2), obs, act[0])["params"])
+
+    def loss(critic):
+        return lambda p, a: jnp.sum(jnp.sin(critic.apply({"params": p}, obs, a)))
+
+    (value_r, grads_r), (value_f, grads_f) = (jax.value_and_grad(loss(c), argnums=(0, 1))(params, act)
+                                              for c in (rows, features))
+    np.testing.assert_allclose(value_f, value_r, rtol=1e-5)
+    for a, b in zip(jax.tree.leaves(grads_f), jax.tree.leaves(grads_r), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6)
 
 
 def test_layer_norm_adds_parameters_and_normalises_each_hidden_layer():
@@ -166,7 +186,7 @@ def test_critic_broadcasts_states_over_sampled_actions():
 
 
 def test_broadcast_leading_has_the_gradient_of_broadcast_to():
-    from agents.networks import broadcast_leading
+    from agents.layers import broadcast_leading
 
     g = jax.random.normal(jax.random.key(0), (3, 4, 5, 6))
     for x_shape in [(5, 6), (1, 6), (4, 5, 6), (1, 5, 1)]:
@@ -177,9 +197,10 @@ def test_broadcast_leading_has_the_gradient_of_broadcast_to():
         np.testing.assert_allclose(ours, reference, rtol=1e-5, atol=1e-5)
 
 
-def test_split_first_layer_equals_the_concatenated_one():
+@pytest.mark.parametrize("features_first", [False, True])
+def test_split_first_layer_equals_the_concatenated_one(features_first):
     spec = NetSpec((16,), "relu", False, "lecun")
-    critic = Critic(spec)
+    critic = Critic(spec, features_first)
     obs, act = jax.random.normal(jax.random.key(0), (5, OBS)), jax.random.uniform(jax.random.key(1), (3, 5, ACT))
     params = critic.init(jax.random.key(2), obs, act[0])["params"]
     repeated = jnp.broadcast_to(obs, (3, 5, OBS))
