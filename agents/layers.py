@@ -31,27 +31,31 @@ class Dense(nn.Module):
     features: int
     kernel_init: Callable
     features_first: bool = False
+    rows_first_inputs: bool = False  # with features_first: inputs [...rows, width], output features first
 
     @nn.compact
     def __call__(self, *inputs: jnp.ndarray) -> jnp.ndarray:
-        axis = 0 if self.features_first else -1
-        widths = [x.shape[axis] for x in inputs]
+        rows_in = self.rows_first_inputs or not self.features_first
+        in_axis, out_axis = -1 if rows_in else 0, 0 if self.features_first else -1
+        widths = [x.shape[in_axis] for x in inputs]
         kernel = self.param("kernel", self.kernel_init, (sum(widths), self.features))
         bias = self.param("bias", nn.initializers.zeros, (self.features,))
-        if self.features_first:
-            project, spread, rows_of = _project_features_first, _spread_features_first, lambda s: s[1:]
+        if not self.features_first:
+            project, spread = _project_rows_first, broadcast_leading
         else:
-            project, spread, rows_of = _project_rows_first, broadcast_leading, lambda s: s[:-1]
+            project = _project_rows_in if rows_in else _project_features_first
+            spread = _spread_features_first
+        rows_of = (lambda s: s[:-1]) if rows_in else (lambda s: s[1:])
         if len({rows_of(x.shape) for x in inputs}) == 1:
-            out = project(kernel, jnp.concatenate(inputs, axis=axis))
+            out = project(kernel, jnp.concatenate(inputs, axis=in_axis))
         else:
             starts = [0, *itertools.accumulate(widths)]
             projections = [project(kernel[start:stop], x)
                            for x, start, stop in zip(inputs, starts, starts[1:], strict=False)]
-            rows = jnp.broadcast_shapes(*(rows_of(p.shape) for p in projections))
+            rows = jnp.broadcast_shapes(*(rows_of(x.shape) for x in inputs))
             shape = (self.features, *rows) if self.features_first else (*rows, self.features)
             out = sum(spread(p, shape) for p in projections)
-        return out + along(bias, axis, out.ndim)
+        return out + along(bias, out_axis, out.ndim)
 
 
 class FeaturesFirstLayerNorm(nn.Module):
@@ -102,6 +106,28 @@ def _project_features_first_bwd(residuals, g):
 
 
 _project_features_first.defvjp(_project_features_first_fwd, _project_features_first_bwd)
+
+
+@jax.custom_vjp
+def _project_rows_in(kernel: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
+    """kernel^T x^T for kernel [in, out] and a narrow rows-first x [...rows, in] (a network's inputs):
+    [out, ...rows]. The weight gradient reads x as it is, g x ([out, rows] [rows, in]); from the
+    features-first copy of x it would transpose the wide g, ~4 ms per critic pair at 7,936 rows."""
+    return _project_features_first(kernel, jnp.moveaxis(x, -1, 0))
+
+
+def _project_rows_in_fwd(kernel, x):
+    return _project_rows_in(kernel, x), (kernel, x)
+
+
+def _project_rows_in_bwd(residuals, g):
+    kernel, x = residuals
+    rows = tuple(range(x.ndim - 1))
+    kernel_grad_t = jax.lax.dot_general(g, x, ((tuple(r + 1 for r in rows), rows), ((), ())))
+    return kernel_grad_t.T, jnp.moveaxis(jnp.tensordot(kernel, g, axes=1), 0, -1)
+
+
+_project_rows_in.defvjp(_project_rows_in_fwd, _project_rows_in_bwd)
 
 
 def _spread_features_first(x: jnp.ndarray, shape: tuple[int, ...]) -> jnp.ndarray:

@@ -83,9 +83,7 @@ class MLP(nn.Module):
         inits = (hidden_init,) * n_hidden + (last_init,)
         first = self.features_first
         layer_norm = FeaturesFirstLayerNorm if first else nn.LayerNorm
-        if first:
-            inputs = tuple(jnp.moveaxis(x, -1, 0) for x in inputs)
-        x = Dense(widths[0], inits[0], first, name="Dense_0")(*inputs)
+        x = Dense(widths[0], inits[0], first, rows_first_inputs=True, name="Dense_0")(*inputs)
         for i in range(1, n_hidden + 1):
             if self.spec.layer_norm:
                 x = layer_norm(name=f"LayerNorm_{i - 1}")(x)
