@@ -105,10 +105,12 @@ FAULTS_PER_CALL = textwrap.dedent("""
 
     x = jnp.ones((4096, 256)) * 1e-3
     step(x).block_until_ready()
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-    for _ in range(4):
+    faults = []
+    for _ in range(9):
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
         step(x).block_until_ready()
-    print((resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 4)
+        faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+    print(sorted(faults)[4])  # the median call: tcmalloc now and then returns a span to the OS (~265 faults)
 """)
 
 
