@@ -117,7 +117,10 @@ FAULTS_PER_CALL = textwrap.dedent("""
 @needs_tcmalloc
 def test_tcmalloc_stops_xla_temporaries_from_faulting_on_every_call():
     def faults(preload: str | None) -> float:
-        environ = {key: value for key, value in os.environ.items() if key != "LD_PRELOAD"}
+        # nothing inherited that changes how the program is built or allocates: in-process worker tests set
+        # JAX_COMPILATION_CACHE_DIR, and a program loaded from that cache faults 0 times even under glibc
+        environ = {key: value for key, value in os.environ.items()
+                   if key != "LD_PRELOAD" and not key.startswith(("JAX_", "XLA_", "MALLOC_", "TCMALLOC_"))}
         if preload:
             environ["LD_PRELOAD"] = preload
         done = subprocess.run([sys.executable, "-c", FAULTS_PER_CALL], capture_output=True, text=True,
