@@ -115,21 +115,15 @@ FAULTS_PER_CALL = textwrap.dedent("""
 
 
 @needs_tcmalloc
-def test_tcmalloc_stops_xla_temporaries_from_faulting_on_every_call():
-    def faults(preload: str | None) -> float:
-        # nothing inherited that changes how the program is built or allocates: in-process worker tests set
-        # JAX_COMPILATION_CACHE_DIR, and a program loaded from that cache faults 0 times even under glibc
-        environ = {key: value for key, value in os.environ.items()
-                   if key != "LD_PRELOAD" and not key.startswith(("JAX_", "XLA_", "MALLOC_", "TCMALLOC_"))}
-        if preload:
-            environ["LD_PRELOAD"] = preload
-        done = subprocess.run([sys.executable, "-c", FAULTS_PER_CALL], capture_output=True, text=True,
-                              timeout=120, env=environ)
-        assert done.returncode == 0, done.stderr
-        return float(done.stdout.strip().splitlines()[-1])
+def test_tcmalloc_keeps_xla_temporaries_mapped_between_calls():
+    """Under tcmalloc the median call of a program with a 64 MB temporary faults in (almost) no fresh page.
 
-    glibc, tcmalloc = faults(None), faults(TCMALLOC)
-    # How many faults a fresh 64 MB mapping costs depends on the kernel (folio and huge-page sizes): 2,560 per
-    # call on the development VM, 769 on CI's. tcmalloc keeps the block mapped, so it costs (almost) none.
-    assert glibc > 200
-    assert tcmalloc < glibc / 20
+    glibc is not asserted on: whether it maps the block afresh every call varies from process to process
+    (on the development VM 2,560 faults per call in most runs, 0 or ~480 in others; 769 on CI), which is
+    also why training commands do not rely on it."""
+    environ = {key: value for key, value in os.environ.items()
+               if key != "LD_PRELOAD" and not key.startswith(("JAX_", "XLA_", "MALLOC_", "TCMALLOC_"))}
+    done = subprocess.run([sys.executable, "-c", FAULTS_PER_CALL], capture_output=True, text=True,
+                          timeout=120, env={**environ, "LD_PRELOAD": TCMALLOC})
+    assert done.returncode == 0, done.stderr
+    assert float(done.stdout.strip().splitlines()[-1]) < 64  # of the block's 16,384 pages
