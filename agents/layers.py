@@ -1,12 +1,14 @@
-"""The layers of every MLP (Dense, LayerNorm) in either of two layouts of the activations.
+"""The layers of every MLP in either of two layouts of the activations: Dense for both, LayerNorm for
+features first (rows first uses flax's nn.LayerNorm).
 
 Rows first ([...rows, features], flax's) is the fastest layout on XLA's CPU backend for a forward pass alone.
 Features first ([features, ...rows]) is the fastest where gradients flow back through many rows: each weight
-gradient is then a product of two row-contiguous matrices, which runs at ~88 GFLOP/s on one core here
-against ~64 for the rows-first x^T g (256 x 7,936 x 256). Measured on the whole update: CQL (31 x 256 rows
-through the twin critics, forward and backward) 12% faster features first, CRR (sampled actions' Q,
-forward only) 6% slower, the other agents within noise. Parameters are the same in both layouts (flax's
-Dense and LayerNorm trees), so one network can be applied either way.
+gradient is then a product of two row-contiguous matrices, which runs at ~84-88 GFLOP/s on one core here
+against ~64 for the rows-first x^T g (256 x 7,936 x 256). Measured on the whole update (paired A/B on one
+core): CQL (31 x 256 rows through the twin critics, forward and backward) 16% faster features first, CQL+
+18%; with features first everywhere CRR (sampled actions' Q, forward only) was 6% slower and the other
+agents within noise. Parameters are the same in both layouts (flax's Dense and LayerNorm trees), so one
+network can be applied either way.
 """
 
 from __future__ import annotations
