@@ -14,6 +14,8 @@ import sys
 import time
 from pathlib import Path
 
+from ablate import settings
+
 ROOT = Path(__file__).resolve().parents[1]
 DB_URL = "sqlite:///demo.db"
 REPORT_DIR = "demo-report"
@@ -54,7 +56,7 @@ def _make_commands(datasets: list[str]) -> list[list[str]]:
 
 
 def main() -> None:
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    settings.headless_mujoco()
     started = time.monotonic()
     sweep_file = _sweep_file()
     os.chdir(os.environ.get("ABLATE_DEMO_DIR", os.getcwd()))

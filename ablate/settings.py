@@ -1,9 +1,11 @@
-"""Where things live: the database URL and the cache folder, from flags, then environment, then defaults."""
+"""Where things live (the database URL, the cache folder) and how MuJoCo renders: from flags, then
+environment, then defaults."""
 
 import os
 from pathlib import Path
 
 DEFAULT_DB_URL = "sqlite:///ablate.db"
+DEFAULT_MUJOCO_GL = "egl"  # headless: never try to open an X11 display
 
 
 def db_url(flag: str | None = None) -> str:
@@ -15,3 +17,8 @@ def home() -> Path:
     """Caches (datasets, checkpoints, compile cache): `$ABLATE_HOME`, default `~/.cache/ablate`."""
     root = os.environ.get("ABLATE_HOME")
     return Path(root).expanduser() if root else Path.home() / ".cache" / "ablate"
+
+
+def headless_mujoco() -> None:
+    """`$MUJOCO_GL`, default egl. Call before dm_control or mujoco is imported: they read it then."""
+    os.environ.setdefault("MUJOCO_GL", DEFAULT_MUJOCO_GL)

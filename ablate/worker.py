@@ -44,7 +44,7 @@ def configure_process(cpu: int | None) -> None:
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
     os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    settings.headless_mujoco()
 
 
 def default_name() -> str:

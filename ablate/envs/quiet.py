@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import functools
 import logging
-import os
+
+from ablate import settings
 
 log = logging.getLogger("ablate.envs.mujoco")
 
@@ -22,7 +23,7 @@ def _log_warning(message: str) -> None:
 @functools.cache  # once per process
 def quiet_mujoco() -> None:
     """Call before the first model is built (and before dm_control is imported: it reads MUJOCO_GL)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")  # headless: never try to open an X11 display
+    settings.headless_mujoco()
     import mujoco
 
     mujoco.set_mju_user_warning(_log_warning)
