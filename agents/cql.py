@@ -10,10 +10,13 @@
     actor, temperature: as SAC (agents.sac).
 
 Like JaxCQL, the logsumexp is not divided by the 3n samples (a constant shift of every P_i).
+Every term is a mean over states, so on a CPU the critics' gradient is accumulated over chunks of
+the states whose (1 + 3n) x chunk rows stay in cache (agents.chunks); the values are the same.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from typing import Any, NamedTuple
@@ -22,6 +25,7 @@ import jax
 import jax.numpy as jnp
 
 from agents import sac
+from agents.chunks import GRADIENT_ROWS, chunk_rows, mean_value_and_grad, merge_rows, n_chunks, split_rows
 from agents.networks import gaussian_act
 from agents.optim import TrainState, adam, apply_gradients, policy_learning_rate, polyak
 from agents.types import Algorithm, Batch
@@ -61,7 +65,9 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
         base = sac.init_state(key, hp, policy, critic, obs_dim, act_dim)
         return State(*base, log_alpha_prime=adam(jnp.ones((), jnp.float32)))
 
-    def update(state: State, batch: Batch, key: jax.Array):
+    rows = chunk_rows(GRADIENT_ROWS)
+
+    def update(state: State, batch: Batch, key: jax.Array, max_rows: int | None = rows):
         hp = state.hp
         actor_key, next_key, random_key, current_key, next_cql_key = jax.random.split(key, 5)
         alpha = jnp.exp(state.log_alpha.params)
@@ -95,8 +101,9 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
         all_actions = jnp.concatenate([batch.actions[None], random_actions, current_actions, next_actions])
         alpha_prime = jnp.clip(jnp.exp(state.log_alpha_prime.params), 0.0, ALPHA_PRIME_MAX)
 
-        # --- critics: TD regression plus the conservative penalty
-        def critic_objective(critic_params):
+        # --- critics: TD regression plus the conservative penalty, a mean over states: accumulated over
+        # chunks of the states (see agents.chunks)
+        def critic_objective(critic_params, s, all_actions, targets, log_prob_current, log_prob_next):
             q_all = critic.apply({"params": critic_params}, s, all_actions)  # [2, 1 + 3n, B]
             q_data = q_all[:, 0]
             q_random, q_current, q_next = jnp.split(q_all[:, 1:], 3, axis=1)
@@ -108,8 +115,11 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
                 conservative = hp["cql.alpha"] * penalty
             return sac.critic_regression(q_data, targets) + jnp.sum(conservative), (q_data, penalty)
 
-        (loss_q, (q_data, penalty)), critic_grads = jax.value_and_grad(critic_objective, has_aux=True)(
-            state.critic.params)
+        k = n_chunks(s.shape[0], all_actions.shape[0], max_rows)
+        per_state = ((s, 0), (all_actions, 1), (targets, 0), (log_prob_current, 1), (log_prob_next, 1))
+        (loss_q, (q_data, penalty)), critic_grads = mean_value_and_grad(
+            critic_objective, state.critic.params, tuple(split_rows(x, axis, k) for x, axis in per_state))
+        q_data, penalty = merge_rows(q_data, 1), jnp.mean(penalty, axis=0)
 
         # --- Lagrange multiplier: maximise alpha' * cql_alpha * sum_i (P_i - gap) (dual ascent)
         def alpha_prime_objective(log_alpha_prime):
@@ -139,4 +149,7 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
                    "alpha_prime": alpha_prime, "policy_lr": policy_lr}
         return new_state, metrics
 
-    return Algorithm(init, update, gaussian_act(policy))
+    def branches(hp):  # no branch: the same update in one piece, for XLA's FLOP count (agents.chunks)
+        return ((1.0, functools.partial(update, max_rows=None)),)
+
+    return Algorithm(init, update, gaussian_act(policy), branches)

@@ -28,12 +28,11 @@ import jax
 import jax.numpy as jnp
 
 from agents import sac
+from agents.chunks import chunk_rows, sampled_q
 from agents.iql import awr_loss
 from agents.networks import critic_ensemble, gaussian_act, gaussian_policy, net_spec
 from agents.optim import TrainState, adam, apply_gradients, policy_learning_rate, polyak
 from agents.types import Algorithm, Batch
-
-MAX_ROWS = 2048  # rows of one chunk of sampled actions through the critics on a CPU (see sampled_q)
 
 
 class State(NamedTuple):
@@ -67,31 +66,6 @@ def policy_weights(adv: jax.Array, beta: jax.Array, weight_clip: jax.Array, kind
             return weights / jnp.maximum(jnp.mean(weights), 1.0 / adv.shape[0])
         return weights
     raise ValueError(f"unknown weight kind {kind!r}")
-
-
-def sampled_q(critic, params: Any, observations: jax.Array, actions: jax.Array,
-              max_rows: int | None = MAX_ROWS) -> jax.Array:
-    """critic.apply(params, observations, actions) for N actions [N, B, A] sampled at states [B, obs]
-    -> [..., N, B], evaluated in chunks of the N axis (lax.map) of at most `max_rows` rows (at least one
-    sample per chunk; None: one piece).
-
-    The chunks' activations stay in the core's cache: measured here on XLA's CPU backend, 50 x 256 samples
-    through the twin 256-256 critics take 33 ms in chunks of 5 samples against 62-80 ms in one piece.
-    XLA's cost analysis counts a loop's body once, so `branches` hands it the one-piece update to count.
-    """
-    n, batch = actions.shape[:2]
-    size = n if max_rows is None else max(
-        d for d in range(1, n + 1) if n % d == 0 and (d == 1 or d * batch <= max_rows))
-    if size == n:
-        return critic.apply({"params": params}, observations, actions)
-    chunks = actions.reshape(n // size, size, *actions.shape[1:])
-    q = jax.lax.map(lambda chunk: critic.apply({"params": params}, observations, chunk), chunks)
-    return jnp.moveaxis(q, 0, -3).reshape(*q.shape[1:-2], n, batch)
-
-
-def chunk_rows() -> int | None:
-    """MAX_ROWS on XLA's CPU backend; None (one piece: one kernel per layer) on an accelerator."""
-    return MAX_ROWS if jax.default_backend() == "cpu" else None
 
 
 def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
@@ -157,7 +131,7 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
                    "positive_advantage": jnp.mean((adv > 0).astype(jnp.float32)), "policy_lr": policy_lr}
         return new_state, metrics
 
-    def branches(hp):  # no branch: the same update in one piece, for XLA's FLOP count (see sampled_q)
+    def branches(hp):  # no branch: the same update in one piece, for XLA's FLOP count (agents.chunks)
         return ((1.0, functools.partial(update, max_rows=None)),)
 
     return Algorithm(init, update, gaussian_act(policy), branches)

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 
 from agents import sac
-from agents.crr import chunk_rows, sampled_q
+from agents.chunks import chunk_rows, sampled_q
 from agents.iql import awr_loss, awr_weights, phase_boundary, phase_policy_learning_rate, python_boundary
 from agents.networks import Critic, gaussian_act, gaussian_policy, net_spec
 from agents.optim import TrainState, adam, apply_gradients, polyak
@@ -140,6 +140,6 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
         b1 = min(python_boundary(hp, hp["onestep.beta_fraction"]), total)
         b2 = min(python_boundary(hp, hp["onestep.beta_fraction"] + hp["onestep.q_fraction"]), total)
         return ((b1 / total, behaviour_update), ((b2 - b1) / total, sarsa_update),
-                ((total - b2) / total, functools.partial(awr_update, max_rows=None)))  # see crr.sampled_q
+                ((total - b2) / total, functools.partial(awr_update, max_rows=None)))  # see agents.chunks
 
     return Algorithm(init, update, gaussian_act(policy), branches)

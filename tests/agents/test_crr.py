@@ -7,15 +7,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from stepping import OBS, SMALL, agent_and_state, assert_chunk_equals_steps, dataset
+from stepping import OBS, agent_and_state, assert_chunk_equals_steps, dataset
 
 from agents import crr
-from agents.choices import resolve
 from agents.networks import critic_ensemble, gaussian_policy, net_spec
 from agents.train import sample_batch
 
 CHUNK = 4
-N_SAMPLES = 64  # 64 samples x batch 64 > crr.MAX_ROWS: the update evaluates them in 2 chunks of 32
+N_SAMPLES = 64  # 64 samples x batch 64 > agents.chunks.FORWARD_ROWS: the update evaluates them in 2 chunks of 32
 
 
 def test_advantage_baselines_are_the_mean_or_max_of_the_sampled_q():
@@ -51,19 +50,6 @@ def test_binary_weights_are_the_indicator_of_a_positive_advantage():
     np.testing.assert_array_equal(crr.policy_weights(adv, 1.0, 20.0, "binary", True), [2.0, 0.0, 2.0, 0.0])
     none_positive = crr.policy_weights(-jnp.ones(4), 1.0, 20.0, "binary", True)
     np.testing.assert_array_equal(none_positive, np.zeros(4))
-
-
-@pytest.mark.parametrize("n_critics, n_samples, max_rows", [(1, 6, 14), (2, 6, 14), (2, 5, 14), (2, 3, 1000)])
-def test_sampled_q_in_chunks_equals_one_broadcast_call(n_critics, n_samples, max_rows):
-    spec = net_spec(resolve("crr_plus", SMALL), "critic")
-    critic = critic_ensemble(spec, n_critics)
-    observations = jax.random.normal(jax.random.key(0), (7, OBS))
-    actions = jax.random.uniform(jax.random.key(1), (n_samples, 7, 2), minval=-1.0, maxval=1.0)
-    params = critic.init(jax.random.key(2), observations, actions[0])["params"]
-    expected = critic.apply({"params": params}, observations, actions)
-    got = crr.sampled_q(critic, params, observations, actions, max_rows=max_rows)  # chunks of 2, 1, 3 samples
-    assert got.shape == (n_critics, n_samples, 7)
-    np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize("preset, n_critics, layer_norm", [("crr", 1, False), ("crr_plus", 2, True)])
