@@ -10,14 +10,18 @@ plus the roofline itself, the load average before and after, and the share of th
 such runs are retried).
 
 Everything runs in a fresh spawned process that pins itself to one core (the idlest over half a second)
-with os.sched_setaffinity before importing jax (XLA sizes its thread pool from the affinity mask). Timings take the best of several repeats:
-on a shared machine noise only ever slows a run down.
+with os.sched_setaffinity before importing jax (XLA sizes its thread pool from the affinity mask). Timings take
+the best of several repeats: on a shared machine noise only ever slows a run down. The agents' repeats run in
+rounds (each agent once per round), so a slow spell of the host, which here lasts from seconds to minutes and
+costs up to ~20%, falls on one repeat of every agent instead of on every repeat of one.
 """
 
 from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable, Mapping
+from typing import NamedTuple
 
 from ablate.bench import Figure, figure, in_fresh_process
 
@@ -67,26 +71,38 @@ def _best_of(fn, repeats: int, min_cpu_share: float = 0.9) -> tuple[float, float
     another process; such runs are retried (up to 2 * repeats extra calls) and count only when nothing
     cleaner was measured.
     """
-    clean, shared = [], []
+    return _best_of_each({"": fn}, repeats, min_cpu_share)[""]
+
+
+def _best_of_each(fns: Mapping[str, Callable[[], object]], repeats: int,
+                  min_cpu_share: float = 0.9) -> dict[str, tuple[float, float, float]]:
+    """`_best_of` of every fn, timed in rounds that call each once: a slow spell of the shared host then
+    costs one round of every fn, not all the repeats of one."""
+    clean: dict[str, list] = {name: [] for name in fns}
+    shared: dict[str, list] = {name: [] for name in fns}
     for _ in range(3 * repeats):
-        cpu_start, start = time.process_time(), time.perf_counter()
-        fn()
-        elapsed = time.perf_counter() - start
-        share = (time.process_time() - cpu_start) / elapsed
-        (clean if share >= min_cpu_share else shared).append((elapsed, share))
-        if len(clean) >= repeats:
+        pending = [name for name in fns if len(clean[name]) < repeats]
+        if not pending:
             break
-    runs = clean or shared
-    best = min(runs)
-    return best[0], max(runs)[0], best[1]
+        for name in pending:
+            cpu_start, start = time.process_time(), time.perf_counter()
+            fns[name]()
+            elapsed = time.perf_counter() - start
+            share = (time.process_time() - cpu_start) / elapsed
+            (clean if share >= min_cpu_share else shared)[name].append((elapsed, share))
+    result = {}
+    for name in fns:
+        runs = clean[name] or shared[name]
+        best = min(runs)
+        result[name] = (best[0], max(runs)[0], best[1])
+    return result
 
 
 def _measure(core: int, quick: bool) -> list[tuple]:
     repeats = 2 if quick else 7
     data = random_data(DATASET_SIZE)
     roof_before = _roofline(repeats)
-    measured = [_measure_agent(preset, data, roof_before, quick, repeats)
-                for preset in (QUICK_PRESETS if quick else PRESETS)]
+    measured = _measure_agents(QUICK_PRESETS if quick else PRESETS, data, roof_before, quick, repeats)
     roof = max(roof_before, _roofline(repeats))
     rows = agent_rows(measured, roof, min(roof_before, roof), SHARE_GOAL)
     rows.append(("pinned_core", float(core), "", "", None, None))
@@ -128,6 +144,13 @@ def random_data(size: int):
 
 def _roofline(repeats: int, size: int = 1024, min_cpu_share: float = 0.9) -> float:
     """GFLOP/s of a chain of float32 size^3 matmuls inside one jit on the default device (the best repeat)."""
+    run, flops = _roofline_program(size)
+    best, _, _ = _best_of(run, repeats + 2, min_cpu_share)
+    return flops / best / 1e9
+
+
+def _roofline_program(size: int) -> tuple[Callable[[], object], float]:
+    """(a compiled, warmed-up call of a chain of size^3 matmuls, its FLOPs)."""
     import jax
     import jax.numpy as jnp
     from jax import lax
@@ -140,8 +163,7 @@ def _roofline(repeats: int, size: int = 1024, min_cpu_share: float = 0.9) -> flo
         return lax.fori_loop(0, chain, lambda _, x: (x @ a) * 0.5, a)
 
     matmuls(a).block_until_ready()
-    best, _, _ = _best_of(lambda: matmuls(a).block_until_ready(), repeats + 2, min_cpu_share)
-    return 2 * size**3 * chain / best / 1e9
+    return lambda: matmuls(a).block_until_ready(), 2.0 * size**3 * chain
 
 
 def _measure_agent(preset: str, data, roof: float, quick: bool, repeats: int, n_steps: int | None = None,
@@ -150,6 +172,33 @@ def _measure_agent(preset: str, data, roof: float, quick: bool, repeats: int, n_
 
     `n_steps` fixes the chunk length (else sized from the roofline); on an accelerator the host waits for the
     device, so pass min_cpu_share=0 there."""
+    return _measure_agents((preset,), data, roof, quick, repeats, n_steps, min_cpu_share)[0]
+
+
+def _measure_agents(presets, data, roof: float, quick: bool, repeats: int, n_steps: int | None = None,
+                    min_cpu_share: float = 0.9) -> list[tuple]:
+    """`_measure_agent` of each preset, their fused chunks timed in rounds (`_best_of_each`)."""
+    prepared = [_prepare_agent(preset, data, roof, quick, n_steps) for preset in presets]
+    fused = _best_of_each({agent.preset: agent.fused for agent in prepared}, repeats, min_cpu_share)
+    measured = []
+    for agent in prepared:
+        best, worst, cpu_share = fused[agent.preset]
+        single, _, _ = _best_of(agent.stepped, max(1, repeats - 2), min_cpu_share)
+        measured.append((agent.preset, agent.flops, agent.n_steps / best, agent.n_steps / worst, single / best,
+                         cpu_share))
+    return measured
+
+
+class _PreparedAgent(NamedTuple):
+    preset: str
+    flops: float  # per update
+    n_steps: int  # per timed chunk
+    fused: Callable[[], object]  # one chunk of n_steps in one jit (train_chunk)
+    stepped: Callable[[], object]  # the same steps, one jitted call each from Python
+
+
+def _prepare_agent(preset: str, data, roof: float, quick: bool, n_steps: int | None) -> _PreparedAgent:
+    """An agent at the benchmark's size, compiled and warmed up both ways."""
     import jax
 
     from agents import hyperparameters, make_agent
@@ -168,8 +217,6 @@ def _measure_agent(preset: str, data, roof: float, quick: bool, repeats: int, n_
     # share of the chunk in it, the shares flops_per_update weights their branches by
     state = agent.init(jax.random.key(1), hyperparameters(config, n_steps))
     jax.block_until_ready(agent.train_chunk(state, data, key, n_steps))
-    fused, fused_worst, cpu_share = _best_of(
-        lambda: jax.block_until_ready(agent.train_chunk(state, data, key, n_steps)), repeats, min_cpu_share)
 
     @jax.jit
     def one_step(state, data, key):
@@ -185,5 +232,5 @@ def _measure_agent(preset: str, data, roof: float, quick: bool, repeats: int, n_
         jax.block_until_ready(current)
 
     jax.block_until_ready(one_step(state, data, key))
-    single, _, _ = _best_of(stepped, max(1, repeats - 2), min_cpu_share)
-    return preset, flops, n_steps / fused, n_steps / fused_worst, single / fused, cpu_share
+    return _PreparedAgent(preset, flops, n_steps,
+                          lambda: jax.block_until_ready(agent.train_chunk(state, data, key, n_steps)), stepped)

@@ -3,7 +3,7 @@
 import os
 import time
 
-from ablate.bench.agents import _best_of, _idlest_core, _roofline
+from ablate.bench.agents import _best_of, _best_of_each, _idlest_core, _roofline
 
 
 def busy(seconds=0.02):
@@ -30,3 +30,12 @@ def test_the_roofline_is_a_plausible_float32_matmul_rate():
 
 def test_the_pinned_core_is_one_this_process_may_use():
     assert _idlest_core(window=0.05) in os.sched_getaffinity(0)
+
+
+def test_repeats_run_in_rounds_each_function_once_per_round():
+    calls = []
+    timings = _best_of_each({"a": lambda: (calls.append("a"), busy()), "b": lambda: (calls.append("b"), busy())},
+                            repeats=3)
+    assert calls[:6] == ["a", "b"] * 3  # then rounds of retries only where a run shared the core
+    assert len(calls) <= 18
+    assert set(timings) == {"a", "b"} and all(0.019 < best <= worst for best, worst, _ in timings.values())
