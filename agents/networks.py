@@ -125,19 +125,22 @@ def member(params: Any, index: int) -> Any:
 
 class GaussianPolicy(nn.Module):
     """pi(.|s): tanh-squashed Gaussian (TS) or clipped Gaussian with a tanh mean (non-TS); the log-std is a
-    network output (SD) or a learned state-independent vector (non-SD)."""
+    network output (SD) or a learned state-independent vector (non-SD). `features_first`: the layout of the
+    MLP's activations (see agents.layers), not the function."""
 
     spec: NetSpec
     act_dim: int
     tanh_squash: bool
     state_dependent_std: bool
+    features_first: bool = False
 
     @nn.compact
     def __call__(self, observations: jnp.ndarray) -> SquashedGaussian | ClippedGaussian:
         if self.state_dependent_std:
-            mean, log_std = jnp.split(MLP(self.spec, 2 * self.act_dim)(observations), 2, axis=-1)
+            outputs = MLP(self.spec, 2 * self.act_dim, self.features_first)(observations)
+            mean, log_std = jnp.split(outputs, 2, axis=-1)
         else:
-            mean = MLP(self.spec, self.act_dim)(observations)
+            mean = MLP(self.spec, self.act_dim, self.features_first)(observations)
             log_std = jnp.broadcast_to(self.param("log_std", nn.initializers.zeros, (self.act_dim,)), mean.shape)
         log_std = jnp.clip(log_std, LOG_STD_MIN, LOG_STD_MAX)
         if self.tanh_squash:
@@ -156,10 +159,10 @@ class DeterministicPolicy(nn.Module):
         return jnp.tanh(MLP(self.spec, self.act_dim)(observations))
 
 
-def gaussian_policy(choices: Mapping[str, Any], act_dim: int) -> GaussianPolicy:
+def gaussian_policy(choices: Mapping[str, Any], act_dim: int, features_first: bool = False) -> GaussianPolicy:
     """The Gaussian policy a configuration describes."""
     return GaussianPolicy(net_spec(choices, "policy"), act_dim, choices["tanh_squash"],
-                          choices["state_dependent_std"])
+                          choices["state_dependent_std"], features_first)
 
 
 def gaussian_act(policy: GaussianPolicy):

@@ -74,6 +74,23 @@ def test_both_layouts_have_the_same_values_and_gradients():
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6)
 
 
+@pytest.mark.parametrize("state_dependent_std", [False, True])
+def test_the_policy_is_the_same_distribution_in_both_layouts(state_dependent_std):
+    config = {**resolve("bc", {"hidden_dims": [32, 32], "layer_norm": True}), "state_dependent_std": state_dependent_std}
+    rows, features = gaussian_policy(config, ACT), gaussian_policy(config, ACT, features_first=True)
+    obs = jax.random.normal(jax.random.key(0), (5, OBS))
+    params = rows.init(jax.random.key(1), obs)["params"]
+    assert jax.tree.structure(params) == jax.tree.structure(features.init(jax.random.key(1), obs)["params"])
+
+    def loss(policy):
+        return lambda p: jnp.sum(policy.apply({"params": p}, obs).sample_and_log_prob(jax.random.key(2))[1])
+
+    (value_r, grads_r), (value_f, grads_f) = (jax.value_and_grad(loss(p))(params) for p in (rows, features))
+    np.testing.assert_allclose(value_f, value_r, rtol=1e-5)
+    for a, b in zip(jax.tree.leaves(grads_f), jax.tree.leaves(grads_r), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6)
+
+
 def test_layer_norm_adds_parameters_and_normalises_each_hidden_layer():
     plain, normed = NetSpec((64, 64), "relu", False, "lecun"), NetSpec((64, 64), "relu", True, "lecun")
     assert "LayerNorm_0" not in mlp_params(plain)
