@@ -3,7 +3,7 @@
 For each agent (obs 17, act 6, batch 256, 256-256 networks, otherwise its preset):
   <preset>.steps_per_s     gradient steps per second of the fused loop (train_chunk, lax.scan in one jit)
   <preset>.gflop_per_update  XLA's cost analysis of one compiled update (branches weighted by their share)
-  <preset>.roofline_share  achieved FLOP/s over the float32 matmul roofline measured in the same run
+  <preset>.roofline_share  achieved FLOP/s over the float32 matmul roofline, timed in the same rounds
   <preset>.fused_speedup   fused loop over one jitted call per step (sample + update) from Python
 plus the roofline itself, the load average before and after, and the share of the core the timed runs got
 (process CPU time over wall time of the best run: below ~0.9, something else ran on the pinned core;
@@ -11,9 +11,10 @@ such runs are retried).
 
 Everything runs in a fresh spawned process that pins itself to one core (the idlest over half a second)
 with os.sched_setaffinity before importing jax (XLA sizes its thread pool from the affinity mask). Timings take
-the best of several repeats: on a shared machine noise only ever slows a run down. The agents' repeats run in
-rounds (each agent once per round), so a slow spell of the host, which here lasts from seconds to minutes and
-costs up to ~20%, falls on one repeat of every agent instead of on every repeat of one.
+the best of several repeats: on a shared machine noise only ever slows a run down. The repeats run in rounds
+(each agent and the roofline once per round), so a slow spell of the host, which here lasts from seconds to
+minutes and costs up to ~20%, falls on one repeat of every agent instead of on every repeat of one, and the
+roofline is the best of the same spells as the agents.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ PRESETS = ("bc", "td3_bc", "sac", "cql", "cql_plus", "crr", "crr_plus", "iql", "
 QUICK_PRESETS = ("td3_bc", "iql")
 SHARE_GOAL = ">= 0.75"
 DATASET_SIZE = 100_000
+ROOFLINE_SIZE = 1024  # a chain of 1024^3 float32 matmuls
 
 
 def run(quick: bool) -> list[Figure]:
@@ -101,10 +103,13 @@ def _best_of_each(fns: Mapping[str, Callable[[], object]], repeats: int,
 def _measure(core: int, quick: bool) -> list[tuple]:
     repeats = 2 if quick else 7
     data = random_data(DATASET_SIZE)
-    roof_before = _roofline(repeats)
-    measured = _measure_agents(QUICK_PRESETS if quick else PRESETS, data, roof_before, quick, repeats)
-    roof = max(roof_before, _roofline(repeats))
-    rows = agent_rows(measured, roof, min(roof_before, roof), SHARE_GOAL)
+    matmuls, matmul_flops = _roofline_program(ROOFLINE_SIZE)
+    roof_before = matmul_flops / _best_of(matmuls, repeats)[0] / 1e9  # sizes the agents' chunks
+    # the roofline is timed in the same rounds as the agents: both are then the best of the same spell
+    measured, also = _measure_agents(QUICK_PRESETS if quick else PRESETS, data, roof_before, quick, repeats,
+                                     also={"roofline": matmuls})
+    best, worst, _ = also["roofline"]
+    rows = agent_rows(measured, matmul_flops / best / 1e9, matmul_flops / worst / 1e9, SHARE_GOAL)
     rows.append(("pinned_core", float(core), "", "", None, None))
     return rows
 
@@ -142,7 +147,7 @@ def random_data(size: int):
     )
 
 
-def _roofline(repeats: int, size: int = 1024, min_cpu_share: float = 0.9) -> float:
+def _roofline(repeats: int, size: int = ROOFLINE_SIZE, min_cpu_share: float = 0.9) -> float:
     """GFLOP/s of a chain of float32 size^3 matmuls inside one jit on the default device (the best repeat)."""
     run, flops = _roofline_program(size)
     best, _, _ = _best_of(run, repeats + 2, min_cpu_share)
@@ -172,21 +177,23 @@ def _measure_agent(preset: str, data, roof: float, quick: bool, repeats: int, n_
 
     `n_steps` fixes the chunk length (else sized from the roofline); on an accelerator the host waits for the
     device, so pass min_cpu_share=0 there."""
-    return _measure_agents((preset,), data, roof, quick, repeats, n_steps, min_cpu_share)[0]
+    return _measure_agents((preset,), data, roof, quick, repeats, n_steps, min_cpu_share)[0][0]
 
 
 def _measure_agents(presets, data, roof: float, quick: bool, repeats: int, n_steps: int | None = None,
-                    min_cpu_share: float = 0.9) -> list[tuple]:
-    """`_measure_agent` of each preset, their fused chunks timed in rounds (`_best_of_each`)."""
+                    min_cpu_share: float = 0.9, also: Mapping[str, Callable[[], object]] | None = None):
+    """(`_measure_agent` of each preset, {name: `_best_of` timing} of `also`): the agents' fused chunks and
+    the functions of `also` are timed in the same rounds (`_best_of_each`)."""
+    also = dict(also or {})
     prepared = [_prepare_agent(preset, data, roof, quick, n_steps) for preset in presets]
-    fused = _best_of_each({agent.preset: agent.fused for agent in prepared}, repeats, min_cpu_share)
+    fused = _best_of_each({**{agent.preset: agent.fused for agent in prepared}, **also}, repeats, min_cpu_share)
     measured = []
     for agent in prepared:
         best, worst, cpu_share = fused[agent.preset]
         single, _, _ = _best_of(agent.stepped, max(1, repeats - 2), min_cpu_share)
         measured.append((agent.preset, agent.flops, agent.n_steps / best, agent.n_steps / worst, single / best,
                          cpu_share))
-    return measured
+    return measured, {name: fused[name] for name in also}
 
 
 class _PreparedAgent(NamedTuple):
