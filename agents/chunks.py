@@ -33,14 +33,12 @@ def sampled_q(critic, params: Any, observations: jax.Array, actions: jax.Array,
     """critic.apply(params, observations, actions) for N actions [N, B, A] sampled at states [B, obs]
     -> [..., N, B], evaluated in chunks of the N axis (lax.map) of at most `max_rows` rows (at least one
     sample per chunk; None: one piece)."""
-    n, batch = actions.shape[:2]
-    size = n if max_rows is None else max(
-        d for d in range(1, n + 1) if n % d == 0 and (d == 1 or d * batch <= max_rows))
-    if size == n:
+    k = n_chunks(actions.shape[0], actions.shape[1], max_rows)
+    if k == 1:
         return critic.apply({"params": params}, observations, actions)
-    chunks = actions.reshape(n // size, size, *actions.shape[1:])
-    q = jax.lax.map(lambda chunk: critic.apply({"params": params}, observations, chunk), chunks)
-    return jnp.moveaxis(q, 0, -3).reshape(*q.shape[1:-2], n, batch)
+    q = jax.lax.map(lambda chunk: critic.apply({"params": params}, observations, chunk),
+                    split_rows(actions, 0, k))  # [k, ..., N / k, B]
+    return merge_rows(q, q.ndim - 3)
 
 
 def n_chunks(batch: int, rows_per_item: int, max_rows: int | None) -> int:
