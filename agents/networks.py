@@ -6,6 +6,7 @@ Structural choices arrive as a `NetSpec` (hashable, static); nothing here reads 
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple
@@ -111,11 +112,30 @@ class Critic(nn.Module):
 
 
 def critic_ensemble(spec: NetSpec, n: int, features_first: bool = False) -> nn.Module:
-    """n critics as one module vmapped over stacked parameters: outputs gain a leading axis of size n and all
-    members share one batched matmul per layer. Parameters have the single critic's tree with a leading n."""
-    ensemble = nn.vmap(Critic, variable_axes={"params": 0}, split_rngs={"params": True},
-                       in_axes=None, out_axes=0, axis_size=n)
-    return ensemble(spec, features_first)
+    """n critics as one module vmapped over stacked parameters (a leading axis of n on every leaf of the single
+    critic's tree); outputs gain a leading axis of n, and each layer is one batched matmul over the members.
+
+    Rows first, the inputs are broadcast to the members before the vmap, so that every product, the first
+    layer's included, is batched over the members and gives [n, ...rows, width] as it is. Shared (unbatched)
+    inputs make the first layer one [rows, in] x [in, n * width] matmul whose [rows, n, width] output every
+    later op reads transposed (SAC: 5-6% of the update, paired A/B on one core). Features first, where the
+    first layer's output is [width, ...rows] either way, the shared inputs are ~2% faster (CQL)."""
+    return _ensemble_class(n, not features_first)(spec, features_first)
+
+
+@functools.cache
+def _ensemble_class(n: int, batched_inputs: bool) -> type[nn.Module]:
+    vmapped = nn.vmap(Critic, variable_axes={"params": 0}, split_rngs={"params": True},
+                      in_axes=0 if batched_inputs else None, out_axes=0, axis_size=n)
+    if not batched_inputs:
+        return vmapped
+
+    class CriticEnsemble(vmapped):
+        def __call__(self, observations: jnp.ndarray, actions: jnp.ndarray | None = None) -> jnp.ndarray:
+            inputs = (observations,) if actions is None else (observations, actions)
+            return super().__call__(*(jnp.broadcast_to(x, (n, *x.shape)) for x in inputs))
+
+    return CriticEnsemble
 
 
 def member(params: Any, index: int) -> Any:

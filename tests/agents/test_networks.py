@@ -2,6 +2,7 @@
 state-dependent std, twin critics as one vmapped network."""
 
 import math
+import re
 
 import jax
 import jax.numpy as jnp
@@ -188,6 +189,57 @@ def test_twin_critics_are_one_vmapped_network_with_independent_members():
     assert q.shape == (2, 5)
     for i in range(2):
         np.testing.assert_allclose(q[i], Critic(spec).apply({"params": member(params, i)}, obs, act), rtol=1e-5)
+
+
+def primitives(jaxpr, name: str) -> list:
+    """The equations of primitive `name` in a jaxpr and in the jaxprs nested in its equations, in order."""
+    found = []
+    for eqn in jaxpr.eqns:
+        if eqn.primitive.name == name:
+            found.append(eqn)
+        for value in eqn.params.values():
+            inner = getattr(value, "jaxpr", value)
+            if hasattr(inner, "eqns"):
+                found += primitives(inner, name)
+    return found
+
+
+@pytest.mark.parametrize("features_first", [False, True])
+def test_every_product_of_a_rows_first_ensemble_is_batched_over_its_members(features_first):
+    """Rows first, the inputs are broadcast to the members, so the first layer too is a batched product
+    ([n, rows, width] as it is), not one shared-input matmul whose output later ops read transposed.
+    Features first keeps the shared inputs (their first-layer output is features first either way)."""
+    spec = NetSpec((16, 16), "relu", True, "lecun")
+    critic = critic_ensemble(spec, 2, features_first)
+    obs, act = jnp.ones((5, OBS)), jnp.ones((5, ACT))
+    params = critic.init(jax.random.key(0), obs, act)
+    dots = primitives(jax.make_jaxpr(lambda p: critic.apply(p, obs, act))(params).jaxpr, "dot_general")
+    batched = [eqn.params["dimension_numbers"][1] != ((), ()) for eqn in dots]
+    assert len(dots) == 3
+    assert batched == ([True] * 3 if not features_first else [False, True, True])
+
+
+def test_a_concatenated_first_layer_computes_only_the_input_gradients_used():
+    """Q(s, a)'s gradient with respect to a alone (the actor's) multiplies by the actions' rows of the
+    kernel only; the gradients equal autodiff's of the concatenation."""
+    from agents.layers import _project_rows_first_concatenated
+
+    kernel = jax.random.normal(jax.random.key(0), (OBS + ACT, 32))
+    obs, act = jax.random.normal(jax.random.key(1), (7, OBS)), jax.random.normal(jax.random.key(2), (7, ACT))
+    g = jax.random.normal(jax.random.key(3), (7, 32))
+
+    def loss(project):
+        return lambda k, o, a: jnp.sum(jnp.sin(project(k, o, a)) * g)
+
+    ours = jax.grad(loss(lambda k, o, a: _project_rows_first_concatenated(k, (o, a))), argnums=(0, 1, 2))
+    reference = jax.grad(loss(lambda k, o, a: jnp.concatenate([o, a], -1) @ k), argnums=(0, 1, 2))
+    for a, b in zip(ours(kernel, obs, act), reference(kernel, obs, act), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)
+    actions_only = jax.jit(jax.grad(loss(lambda k, o, a: _project_rows_first_concatenated(k, (o, a))), argnums=2))
+    compiled = actions_only.lower(kernel, obs, act).compile().as_text()
+    products = re.findall(r"= (f32\[[\d,]+\])\S* dot\(", compiled)
+    assert f"f32[7,{ACT}]" in products  # the actions' gradient
+    assert f"f32[7,{OBS + ACT}]" not in products and f"f32[7,{OBS}]" not in products
 
 
 def test_critic_broadcasts_states_over_sampled_actions():
