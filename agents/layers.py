@@ -48,7 +48,10 @@ class Dense(nn.Module):
             project = _project_rows_in if rows_in else _project_features_first
             spread = _spread_features_first
         rows_of = (lambda s: s[:-1]) if rows_in else (lambda s: s[1:])
-        if len({rows_of(x.shape) for x in inputs}) == 1:
+        same_rows = len({rows_of(x.shape) for x in inputs}) == 1
+        if same_rows and len(inputs) > 1 and not self.features_first:
+            out = _project_rows_first_concatenated(kernel, inputs)
+        elif same_rows:
             out = project(kernel, jnp.concatenate(inputs, axis=in_axis))
         else:
             starts = [0, *itertools.accumulate(widths)]
@@ -84,6 +87,32 @@ def along(vector: jnp.ndarray, axis: int, ndim: int) -> jnp.ndarray:
 
 def _project_rows_first(kernel: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
     return x @ kernel
+
+
+@jax.custom_vjp
+def _project_rows_first_concatenated(kernel: jnp.ndarray, inputs: tuple[jnp.ndarray, ...]) -> jnp.ndarray:
+    """concat(inputs) @ kernel for rows-first inputs with the same rows. Each input's gradient is the
+    product with its own rows of the kernel, so an unused one is never computed: autodiff's gradient of
+    the concatenation is the whole g @ kernel^T, sliced afterwards (SAC's actor needs only the actions'
+    6 of the critic's 23 input columns)."""
+    return jnp.concatenate(inputs, axis=-1) @ kernel
+
+
+def _project_rows_first_concatenated_fwd(kernel, inputs):
+    return _project_rows_first_concatenated(kernel, inputs), (kernel, inputs)
+
+
+def _project_rows_first_concatenated_bwd(residuals, g):
+    kernel, inputs = residuals
+    x = jnp.concatenate(inputs, axis=-1)
+    rows = tuple(range(x.ndim - 1))
+    kernel_grad = jax.lax.dot_general(x, g, ((rows, rows), ((), ())))
+    starts = [0, *itertools.accumulate(x.shape[-1] for x in inputs)]
+    input_grads = tuple(g @ kernel[start:stop].T for start, stop in zip(starts, starts[1:], strict=False))
+    return kernel_grad, input_grads
+
+
+_project_rows_first_concatenated.defvjp(_project_rows_first_concatenated_fwd, _project_rows_first_concatenated_bwd)
 
 
 @jax.custom_vjp
