@@ -88,18 +88,27 @@ def test_bc_losses_by_hand():
 
 
 def test_adam_step_matches_optax_adam_with_the_same_learning_rate():
-    params = {"w": jnp.array([1.0, -2.0]), "b": jnp.array(0.5)}
-    grads = {"w": jnp.array([0.1, 0.3]), "b": jnp.array(-1.0)}
+    """Parameters and state (count, moments) follow optax.adam's within float32 rounding, step after step
+    (our bias corrections are folded into scalars: see agents.optim.apply_gradients)."""
+    params = {"w": jax.random.normal(jax.random.key(0), (16, 8)), "b": jnp.zeros(8)}
     ours = adam(params)
     reference = optax.adam(3e-4)
     ref_state = reference.init(params)
     ref_params = params
-    for _ in range(3):
+    for step in range(20):
+        key, scale = jax.random.key(step), 1.0 + step
+        grads = {k: scale * jax.random.normal(jax.random.fold_in(key, i), x.shape) for i, (k, x) in enumerate(params.items())}
         ours = apply_gradients(ours, grads, jnp.float32(3e-4))
         updates, ref_state = reference.update(grads, ref_state)
         ref_params = optax.apply_updates(ref_params, updates)
+    adam_state = ref_state[0]
+    assert int(ours.opt_state.count) == int(adam_state.count) == 20
+    assert jax.tree.structure(ours.opt_state) == jax.tree.structure(adam_state)
     for k in params:
-        np.testing.assert_allclose(ours.params[k], ref_params[k], rtol=1e-6)
+        np.testing.assert_allclose(ours.params[k], ref_params[k], rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(ours.opt_state.mu[k], adam_state.mu[k], rtol=1e-6)
+        np.testing.assert_allclose(ours.opt_state.nu[k], adam_state.nu[k], rtol=1e-6)
+    assert not np.allclose(ours.params["w"], params["w"])
 
 
 def test_cosine_schedule_decays_the_policy_lr_over_the_run():
