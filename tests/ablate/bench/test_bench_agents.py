@@ -3,6 +3,8 @@
 import os
 import time
 
+import pytest
+
 from ablate.bench.agents import _best_of, _best_of_each, _idlest_core, _roofline
 
 
@@ -12,10 +14,36 @@ def busy(seconds=0.02):
         pass
 
 
-def test_runs_that_got_the_core_count_and_stop_the_retries():
+class ScriptedClock:
+    """Wall and CPU clocks that advance only when a timed run says so: a run that shares the pinned core is
+    one whose CPU time falls short of its wall time. (A real busy loop on this shared host sometimes loses
+    the core for a moment, which made the retry count itself flaky.)"""
+
+    def __init__(self):
+        self.wall = self.cpu = 0.0
+
+    def perf_counter(self):
+        return self.wall
+
+    def process_time(self):
+        return self.cpu
+
+    def run(self, seconds, cpu_share):
+        self.wall += seconds
+        self.cpu += seconds * cpu_share
+
+
+def test_runs_that_got_the_core_count_and_stop_the_retries(monkeypatch):
+    import ablate.bench.agents as bench_agents
+
+    clock = ScriptedClock()
+    monkeypatch.setattr(bench_agents, "time", clock)
+    runs = iter([(0.020, 1.0), (0.010, 0.5), (0.030, 0.95), (0.025, 1.0), (0.001, 1.0)])
     calls = []
-    best, worst, share = _best_of(lambda: (calls.append(1), busy()), repeats=3)
-    assert len(calls) == 3 and 0.019 < best <= worst and share > 0.9
+    best, worst, share = _best_of(lambda: (calls.append(1), clock.run(*next(runs))), repeats=3)
+    # the 10 ms run shared the core: retried, and neither best nor worst; three clean runs end it
+    assert len(calls) == 4
+    assert (best, worst, share) == pytest.approx((0.020, 0.030, 1.0))
 
 
 def test_runs_that_waited_off_the_core_are_retried_and_reported_as_shared():
