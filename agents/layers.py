@@ -107,7 +107,7 @@ def _project_rows_first_concatenated_bwd(residuals, g):
     x = jnp.concatenate(inputs, axis=-1)
     rows = tuple(range(x.ndim - 1))
     kernel_grad = jax.lax.dot_general(x, g, ((rows, rows), ((), ())))
-    starts = [0, *itertools.accumulate(x.shape[-1] for x in inputs)]
+    starts = [0, *itertools.accumulate(part.shape[-1] for part in inputs)]
     input_grads = tuple(g @ kernel[start:stop].T for start, stop in zip(starts, starts[1:], strict=False))
     return kernel_grad, input_grads
 
