@@ -33,9 +33,7 @@ def nll_loss(log_probs: jax.Array) -> jax.Array:
 
 
 def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
-    # the policy is all of BC's work: features first its weight gradients avoid Eigen's transposed GEMM
-    # (agents.layers; paired A/B on one core: 0.94-0.95 of the rows-first update's time)
-    policy = gaussian_policy(choices, act_dim, features_first=True)
+    policy = gaussian_policy(choices, act_dim)
     mode = choices["bc.mode"]
 
     def init(key, hp):

@@ -15,7 +15,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from agents import bc, cql, crr, iql, muzero, onestep, sac, td3_bc
+from agents import bc, cql, crr, flops, iql, muzero, onestep, sac, td3_bc
 from agents.choices import agent_choices, split
 from agents.train import make_train_chunk, sample_batch
 from agents.types import Algorithm
@@ -123,25 +123,15 @@ class Agent:
         program on the shared `data`: member k equals `train_chunk(state_k, data, keys[k], n_steps)`."""
         return self._train_chunk_many(states, data, keys, int(n_steps))
 
-    def flops_per_update(self, state: Any, batch: Any, key: jax.Array) -> float:
-        """FLOPs of one update by XLA's cost analysis of the compiled program. XLA counts a lax.cond at its
-        dearer branch, so an update with branches counts each by its share of the steps."""
-        algorithm = self._algorithm
-        if algorithm.branches is None:
-            parts = ((1.0, algorithm.update),)
-        else:
-            parts = algorithm.branches({name: float(value) for name, value in state.hp.items()})
-        return sum(share * _flops(jax.jit(fn).lower(state, batch, key).compile()) for share, fn in parts)
+    def flops_per_update(self, state: Any, batch: Any, key: jax.Array, n_steps: int | None = None) -> float:
+        """The mean FLOPs of the next n_steps updates from `state` (default: the rest of its run), by XLA's
+        cost analysis, each phase and each loop iteration counted as it runs (agents.flops)."""
+        if n_steps is None:
+            n_steps = max(1, round(float(state.hp["total_steps"])) - int(state.step))
+        return flops.per_update(self._algorithm.update, state, batch, key, n_steps)
 
     def __repr__(self) -> str:
         return f"Agent({self.algo}, obs_dim={self.obs_dim}, act_dim={self.act_dim})"
-
-
-def _flops(compiled) -> float:
-    cost = compiled.cost_analysis()
-    if isinstance(cost, list | tuple):  # older jax: one dict per device
-        cost = cost[0]
-    return float(cost["flops"])
 
 
 def make_agent(config: Mapping[str, Any], obs_dim: int, act_dim: int) -> Agent:

@@ -10,13 +10,10 @@
     actor, temperature: as SAC (agents.sac).
 
 Like JaxCQL, the logsumexp is not divided by the 3n samples (a constant shift of every P_i).
-Every term is a mean over states, so on a CPU the critics' gradient is accumulated over chunks of
-the states whose (1 + 3n) x chunk rows stay in cache (agents.chunks); the values are the same.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Mapping
 from typing import Any, NamedTuple
@@ -25,7 +22,7 @@ import jax
 import jax.numpy as jnp
 
 from agents import sac
-from agents.chunks import GRADIENT_ROWS, chunk_rows, mean_value_and_grad, merge_rows, n_chunks, split_rows
+from agents.cpu import mean_value_and_grad
 from agents.networks import gaussian_act
 from agents.optim import TrainState, adam, apply_gradients, policy_learning_rate, polyak
 from agents.types import Algorithm, Batch
@@ -55,8 +52,7 @@ def conservative_penalty(q_data, q_random, q_current, q_next, log_prob_current, 
 
 
 def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
-    # the critics' gradients flow back through (1 + 3 n_actions) x B rows: fastest features first
-    policy, critic = sac.networks(choices, act_dim, features_first_critics=True)
+    policy, critic = sac.networks(choices, act_dim)
     target_entropy = -float(act_dim)
     n_actions = choices["cql.n_actions"]
     lagrange = choices["cql.lagrange"]
@@ -65,9 +61,7 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
         base = sac.init_state(key, hp, policy, critic, obs_dim, act_dim)
         return State(*base, log_alpha_prime=adam(jnp.ones((), jnp.float32)))
 
-    rows = chunk_rows(GRADIENT_ROWS)
-
-    def update(state: State, batch: Batch, key: jax.Array, max_rows: int | None = rows):
+    def update(state: State, batch: Batch, key: jax.Array):
         hp = state.hp
         actor_key, next_key, random_key, current_key, next_cql_key = jax.random.split(key, 5)
         alpha = jnp.exp(state.log_alpha.params)
@@ -101,8 +95,7 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
         all_actions = jnp.concatenate([batch.actions[None], random_actions, current_actions, next_actions])
         alpha_prime = jnp.clip(jnp.exp(state.log_alpha_prime.params), 0.0, ALPHA_PRIME_MAX)
 
-        # --- critics: TD regression plus the conservative penalty, a mean over states: accumulated over
-        # chunks of the states (see agents.chunks)
+        # --- critics: TD regression plus the conservative penalty, a mean over the states
         def critic_objective(critic_params, s, all_actions, targets, log_prob_current, log_prob_next):
             q_all = critic.apply({"params": critic_params}, s, all_actions)  # [2, 1 + 3n, B]
             q_data = q_all[:, 0]
@@ -113,13 +106,11 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
                 conservative = alpha_prime * hp["cql.alpha"] * (penalty - hp["cql.target_gap"])
             else:
                 conservative = hp["cql.alpha"] * penalty
-            return sac.critic_regression(q_data, targets) + jnp.sum(conservative), (q_data, penalty)
+            return sac.critic_regression(q_data, targets) + jnp.sum(conservative), (jnp.mean(q_data), penalty)
 
-        k = n_chunks(s.shape[0], all_actions.shape[0], max_rows)
         per_state = ((s, 0), (all_actions, 1), (targets, 0), (log_prob_current, 1), (log_prob_next, 1))
-        (loss_q, (q_data, penalty)), critic_grads = mean_value_and_grad(
-            critic_objective, state.critic.params, tuple(split_rows(x, axis, k) for x, axis in per_state))
-        q_data, penalty = merge_rows(q_data, 1), jnp.mean(penalty, axis=0)
+        (loss_q, (q_mean, penalty)), critic_grads = mean_value_and_grad(critic_objective, state.critic.params,
+                                                                        per_state)
 
         # --- Lagrange multiplier: maximise alpha' * cql_alpha * sum_i (P_i - gap) (dual ascent)
         def alpha_prime_objective(log_alpha_prime):
@@ -145,11 +136,8 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
             log_alpha_prime=log_alpha_prime,
         )
         metrics = {"critic_loss": loss_q, "actor_loss": loss_pi, "alpha_loss": loss_alpha, "alpha": alpha,
-                   "entropy": -jnp.mean(log_probs), "q": jnp.mean(q_data), "cql_penalty": jnp.mean(penalty),
+                   "entropy": -jnp.mean(log_probs), "q": q_mean, "cql_penalty": jnp.mean(penalty),
                    "alpha_prime": alpha_prime, "policy_lr": policy_lr}
         return new_state, metrics
 
-    def branches(hp):  # no branch: the same update in one piece, for XLA's FLOP count (agents.chunks)
-        return ((1.0, functools.partial(update, max_rows=None)),)
-
-    return Algorithm(init, update, gaussian_act(policy), branches)
+    return Algorithm(init, update, gaussian_act(policy))

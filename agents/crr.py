@@ -21,7 +21,6 @@ at the optionally cosine policy lr, the critics at `lr`).
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Mapping
 from typing import Any, NamedTuple
 
@@ -29,7 +28,6 @@ import jax
 import jax.numpy as jnp
 
 from agents import sac
-from agents.chunks import chunk_rows, sampled_q
 from agents.iql import awr_loss, expectile_loss
 from agents.networks import critic_ensemble, gaussian_act, gaussian_policy, net_spec
 from agents.optim import TrainState, adam, apply_gradients, policy_learning_rate, polyak
@@ -89,9 +87,7 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
         return State(jnp.zeros((), jnp.int32), hp, adam(policy_params), adam(critic_params), policy_params,
                      critic_params)
 
-    rows = chunk_rows()
-
-    def update(state: State, batch: Batch, key: jax.Array, max_rows: int | None = rows):
+    def update(state: State, batch: Batch, key: jax.Array):
         hp = state.hp
         target_key, sample_key = jax.random.split(key)
         s = batch.observations
@@ -115,7 +111,7 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
         def actor_objective(policy_params):
             pi = policy.apply({"params": policy_params}, s)
             sampled = jax.lax.stop_gradient(pi).sample(sample_key, (n_samples,))  # [N, B, A]
-            q_sampled = sampled_q(critic, state.critic.params, s, sampled, max_rows).min(axis=0)  # [N, B]
+            q_sampled = critic.apply({"params": state.critic.params}, s, sampled).min(axis=0)  # [N, B]
             adv = advantages(q_data, q_sampled, baseline)
             weights = policy_weights(adv, hp["crr.beta"], hp["crr.weight_clip"], kind, normalise)
             return awr_loss(weights, pi.log_prob(batch.actions)), (adv, weights)
@@ -140,7 +136,4 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
                    "positive_advantage": jnp.mean((adv > 0).astype(jnp.float32)), "policy_lr": policy_lr}
         return new_state, metrics
 
-    def branches(hp):  # no branch: the same update in one piece, for XLA's FLOP count (agents.chunks)
-        return ((1.0, functools.partial(update, max_rows=None)),)
-
-    return Algorithm(init, update, gaussian_act(policy), branches)
+    return Algorithm(init, update, gaussian_act(policy))

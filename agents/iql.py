@@ -10,7 +10,7 @@ the updated V; Q'(s, a) is computed once for the value loss and the advantages.
 iql.joint true trains all three every step. false (the IQL paper): the first round(critic_fraction *
 total_steps) steps train V, Q and Q' only; the rest train only the policy, on the frozen V and Q'. The
 policy-lr schedule then runs over the policy's own steps. The phase is picked by a traced lax.cond on the
-step counter, so the fraction is a number in the state, not a new compilation.
+step counter (agents.types.Phases), so the fraction is a number in the state, not a new compilation.
 
 The AWR pieces (`awr_weights`, `awr_loss`) and the phase helpers serve CRR and OnestepRL too.
 """
@@ -26,7 +26,7 @@ import jax.numpy as jnp
 from agents import sac
 from agents.networks import Critic, critic_ensemble, gaussian_act, gaussian_policy, net_spec
 from agents.optim import TrainState, adam, apply_gradients, policy_learning_rate, polyak
-from agents.types import Algorithm, Batch
+from agents.types import Algorithm, Batch, Phases
 
 METRICS = ("value_loss", "critic_loss", "actor_loss", "q", "v", "advantage", "weight", "policy_lr")
 
@@ -69,11 +69,6 @@ def phase_policy_learning_rate(hp: dict[str, jax.Array], step: jax.Array, start:
     """The policy lr of a policy trained only from `start` to `end`: its schedule runs over those steps."""
     phase_hp = {**hp, "total_steps": jnp.maximum(end - start, 1.0)}
     return policy_learning_rate(phase_hp, jnp.maximum(step.astype(jnp.float32) - start, 0.0))
-
-
-def python_boundary(hp: Mapping[str, float], fraction: float) -> float:
-    """phase_boundary in float32 arithmetic, for `branches` (which receives Python floats)."""
-    return float(jnp.round(jnp.float32(fraction) * jnp.float32(hp["total_steps"])))
 
 
 # ---------------------------------------------------------------------- the agent
@@ -163,14 +158,10 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
         new_policy, actor_metrics = actor_step(state, batch, target_q - v, policy_lr)
         return finish(state, actor_metrics, policy=new_policy)
 
-    def non_joint_update(state: State, batch: Batch, key: jax.Array):
-        in_critic_phase = state.step < phase_boundary(state.hp, state.hp["iql.critic_fraction"])
-        return jax.lax.cond(in_critic_phase, critic_phase_update, policy_phase_update, state, batch, key)
-
-    def branches(hp):
-        critic_share = python_boundary(hp, hp["iql.critic_fraction"]) / hp["total_steps"]
-        return ((critic_share, critic_phase_update), (1.0 - critic_share, policy_phase_update))
+    def phase_of(hp: dict[str, jax.Array], step: jax.Array) -> jax.Array:
+        """0 (critics) before the boundary, 1 (policy) from it."""
+        return (step >= phase_boundary(hp, hp["iql.critic_fraction"])).astype(jnp.int32)
 
     if joint:
         return Algorithm(init, joint_update, gaussian_act(policy))
-    return Algorithm(init, non_joint_update, gaussian_act(policy), branches)
+    return Algorithm(init, Phases(phase_of, (critic_phase_update, policy_phase_update)), gaussian_act(policy))

@@ -32,7 +32,7 @@ from agents.muzero_model import Head, Model, scale_gradient
 from agents.muzero_model import model as muzero_model
 from agents.networks import net_spec
 from agents.optim import TrainState, adam, apply_gradients
-from agents.search import make_search, python_loop
+from agents.search import make_search
 from agents.types import Algorithm, Unroll
 from agents.unrolls import sample_unrolls, unroll_targets
 
@@ -73,7 +73,7 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
         params = model.init(key, obs_dim)
         return State(jnp.zeros((), jnp.int32), hp, adam(params), params)
 
-    def update(state: State, batch: Unroll, key: jax.Array, search=search):
+    def update(state: State, batch: Unroll, key: jax.Array):
         hp = state.hp
 
         # --- Reanalyse: the target network's search at the K + 1 real states of every sub-trajectory
@@ -134,13 +134,5 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
             index = jax.random.categorical(choice_key, jnp.log(jnp.maximum(result.policy, 1e-30)))
         return jnp.take_along_axis(result.actions, index[:, None, None], axis=1)[:, 0]
 
-    def branches(hp):
-        """No branch, but a loop: XLA counts the simulations' loop body once, and 50 simulations written out
-        take XLA minutes to compile. The cost is linear in the simulations, so it is counted from the update
-        with 1 and with 2 simulations written out: cost(S) = (2 - S) cost(1) + (S - 1) cost(2)."""
-        written_out = [functools.partial(update, search=make_search(model, n_samples, s, kind, loop=python_loop))
-                       for s in (1, 2)]
-        return ((2.0 - simulations, written_out[0]), (simulations - 1.0, written_out[1]))
-
     sample = functools.partial(sample_unrolls, length=n_unroll + td_steps)
-    return Algorithm(init, update, act, branches, sample=sample, episodic=True)
+    return Algorithm(init, update, act, sample=sample, episodic=True)

@@ -21,7 +21,6 @@ If beta_fraction + q_fraction >= 1 there is no AWR phase and the run evaluates b
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Mapping
 from typing import Any, NamedTuple
 
@@ -29,11 +28,10 @@ import jax
 import jax.numpy as jnp
 
 from agents import sac
-from agents.chunks import chunk_rows, sampled_q
-from agents.iql import awr_loss, awr_weights, phase_boundary, phase_policy_learning_rate, python_boundary
+from agents.iql import awr_loss, awr_weights, phase_boundary, phase_policy_learning_rate
 from agents.networks import Critic, gaussian_act, gaussian_policy, net_spec
 from agents.optim import TrainState, adam, apply_gradients, polyak
-from agents.types import Algorithm, Batch
+from agents.types import Algorithm, Batch, Phases
 
 METRICS = ("phase", "behaviour_nll", "behaviour_lr", "critic_loss", "q", "actor_loss", "advantage", "weight",
            "policy_lr")
@@ -110,12 +108,13 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
         return finish(state, 1, {"critic_loss": loss_q, "q": jnp.mean(q_values)}, critic=new_critic,
                       target_critic=polyak(state.target_critic, new_critic.params, state.hp["tau"]))
 
-    def awr_update(state: State, batch: Batch, key: jax.Array, max_rows: int | None = chunk_rows()):
+    def awr_update(state: State, batch: Batch, key: jax.Array):
         hp = state.hp
         s = batch.observations
-        # --- advantages: Q(s, a) against the mean Q of n_samples actions of beta, in one (chunked) evaluation
+        # --- advantages: Q(s, a) against the mean Q of n_samples actions of beta, in one evaluation
         sampled = policy.apply({"params": state.behaviour.params}, s).sample(key, (n_samples,))  # [N, B, A]
-        q_all = sampled_q(critic, state.critic.params, s, jnp.concatenate([batch.actions[None], sampled]), max_rows)
+        all_actions = jnp.concatenate([batch.actions[None], sampled])
+        q_all = critic.apply({"params": state.critic.params}, s, all_actions)  # [1 + N, B]
         adv = q_all[0] - jnp.mean(q_all[1:], axis=0)
         weights = awr_weights(adv, hp["onestep.temperature"], hp["onestep.weight_clip"])
 
@@ -130,16 +129,5 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
                    "policy_lr": policy_lr}
         return finish(state, 2, metrics, policy=apply_gradients(state.policy, grads, policy_lr))
 
-    phases = (behaviour_update, sarsa_update, awr_update)
-
-    def update(state: State, batch: Batch, key: jax.Array):
-        return jax.lax.switch(phase_of(state.hp, state.step), phases, state, batch, key)
-
-    def branches(hp):
-        total = hp["total_steps"]
-        b1 = min(python_boundary(hp, hp["onestep.beta_fraction"]), total)
-        b2 = min(python_boundary(hp, hp["onestep.beta_fraction"] + hp["onestep.q_fraction"]), total)
-        return ((b1 / total, behaviour_update), ((b2 - b1) / total, sarsa_update),
-                ((total - b2) / total, functools.partial(awr_update, max_rows=None)))  # see agents.chunks
-
-    return Algorithm(init, update, gaussian_act(policy), branches)
+    update = Phases(phase_of, (behaviour_update, sarsa_update, awr_update))
+    return Algorithm(init, update, gaussian_act(policy))

@@ -21,26 +21,13 @@ def adam(params: Any) -> TrainState:
     return TrainState(params, optax.scale_by_adam().init(params))
 
 
-ADAM_B1, ADAM_B2, ADAM_EPS = 0.9, 0.999, 1e-8  # optax.scale_by_adam's defaults
-
-
 def apply_gradients(trained: TrainState, grads: Any, learning_rate: jax.Array) -> TrainState:
-    """One Adam step, optax.scale_by_adam's moments, bias correction and state, then
-    params <- params - lr * mu_hat / (sqrt(nu_hat) + eps).
-
-    The bias corrections and the learning rate are folded into two scalars, so each parameter costs one
-    divide and one square root; optax's mu / (1 - b1^t) and nu / (1 - b2^t) add two divides per parameter,
-    which bound the update of the biggest kernels on XLA's CPU backend (SAC's critics: 200 -> 135 us per step
-    on one core here)."""
-    state = trained.opt_state
-    count = optax.safe_increment(state.count)
-    mu = jax.tree.map(lambda m, g: (1 - ADAM_B1) * g + ADAM_B1 * m, state.mu, grads)
-    nu = jax.tree.map(lambda v, g: (1 - ADAM_B2) * jnp.square(g) + ADAM_B2 * v, state.nu, grads)
-    t = count.astype(jnp.float32)
-    step = learning_rate / (1 - ADAM_B1**t)
-    nu_scale = 1 / (1 - ADAM_B2**t)
-    params = jax.tree.map(lambda p, m, v: p - step * m / (jnp.sqrt(v * nu_scale) + ADAM_EPS), trained.params, mu, nu)
-    return TrainState(params, optax.ScaleByAdamState(count=count, mu=mu, nu=nu))
+    """One step of optax's Adam (b1 0.9, b2 0.999, eps 1e-8) at `learning_rate`: optax.adam is
+    scale_by_adam then a scale by -learning_rate, written as the two here so that the learning rate can
+    change from step to step (a schedule, a traced hyperparameter) while the state stays scale_by_adam's."""
+    updates, opt_state = optax.scale_by_adam().update(grads, trained.opt_state)
+    updates = jax.tree.map(lambda update: -learning_rate * update, updates)
+    return TrainState(optax.apply_updates(trained.params, updates), opt_state)
 
 
 def policy_learning_rate(hp: dict[str, jax.Array], step: jax.Array) -> jax.Array:

@@ -52,10 +52,9 @@ def critic_regression(q_values: jax.Array, targets: jax.Array) -> jax.Array:
     return jnp.sum(jnp.mean(jnp.square(q_values - targets), axis=-1))
 
 
-def networks(choices: Mapping[str, Any], act_dim: int, features_first_critics: bool = False):
-    """The policy and the twin critics; features_first_critics: see agents.layers."""
-    critics = critic_ensemble(net_spec(choices, "critic"), 2, features_first_critics)
-    return gaussian_policy(choices, act_dim), critics
+def networks(choices: Mapping[str, Any], act_dim: int):
+    """The policy and the twin critics."""
+    return gaussian_policy(choices, act_dim), critic_ensemble(net_spec(choices, "critic"), 2)
 
 
 def init_state(key: jax.Array, hp: dict[str, jax.Array], policy, critic, obs_dim: int, act_dim: int) -> State:

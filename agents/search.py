@@ -16,8 +16,7 @@ kind 'gumbel': Gumbel MuZero (mctx.gumbel_muzero_policy, Danihelka et al. 2022) 
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -45,15 +44,7 @@ class SearchResult(NamedTuple):
     value: jax.Array  # [B]: the root's value after the search
 
 
-def python_loop(lower: int, upper: int, body: Callable, state: Any) -> Any:
-    """lax.fori_loop written out: a loop-free program, for XLA's FLOP count (which counts a loop body once)."""
-    for index in range(lower, upper):
-        state = body(index, state)
-    return state
-
-
-def make_search(model: Model, n_samples: int, simulations: int, kind: str,
-                loop: Callable = jax.lax.fori_loop) -> Callable:
+def make_search(model: Model, n_samples: int, simulations: int, kind: str):
     """search(params, observations [B, obs], key, discount) -> SearchResult."""
     if kind not in SEARCH_KINDS:
         raise ValueError(f"search kind must be one of {SEARCH_KINDS}, not {kind!r}")
@@ -85,13 +76,12 @@ def make_search(model: Model, n_samples: int, simulations: int, kind: str,
                                  embedding=Node(latent, samples))
         if kind == "mcts":
             output = mctx.muzero_policy((network, discount), search_key, root, recurrent_fn, simulations,
-                                        loop_fn=loop, dirichlet_fraction=0.0, pb_c_init=PB_C_INIT,
-                                        pb_c_base=PB_C_BASE)
+                                        dirichlet_fraction=0.0, pb_c_init=PB_C_INIT, pb_c_base=PB_C_BASE)
             visits = output.search_tree.summary().visit_counts
             chosen = jnp.argmax(visits, axis=-1)
         else:
             output = mctx.gumbel_muzero_policy((network, discount), search_key, root, recurrent_fn, simulations,
-                                               loop_fn=loop, max_num_considered_actions=min(MAX_CONSIDERED, n_samples))
+                                               max_num_considered_actions=min(MAX_CONSIDERED, n_samples))
             visits = output.search_tree.summary().visit_counts
             chosen = output.action
         value = output.search_tree.summary().value

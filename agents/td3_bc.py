@@ -7,8 +7,9 @@
               lambda = alpha / mean |Q_1(s, pi(s))| (no gradient)        (every `policy_delay` steps, on the
     targets   pi' and Q' move by Polyak averaging with rate tau            critics just updated)
 
-The actor and target update runs under lax.cond, so the steps without it do not pay for it. Its metrics
-are those of the latest actor update (kept in the state), so averages over a chunk stay meaningful.
+The steps with and without the actor and target update are two updates picked per step (agents.types.Phases),
+so the steps without it do not pay for it. Its metrics are those of the latest actor update (kept in the
+state), so averages over a chunk stay meaningful.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import jax.numpy as jnp
 from agents import sac
 from agents.networks import Critic, DeterministicPolicy, critic_ensemble, member, net_spec
 from agents.optim import TrainState, adam, apply_gradients, policy_learning_rate, polyak
-from agents.types import Algorithm, Batch
+from agents.types import Algorithm, Batch, Phases
 
 
 class State(NamedTuple):
@@ -99,13 +100,7 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
             actor_metrics={"actor_loss": loss_pi, "lambda": lam, "policy_lr": policy_lr},
         )
 
-    def update(state: State, batch: Batch, key: jax.Array):
-        state, metrics = critic_step(state, batch, key)
-        actor_due = (state.step + 1) % delay == 0
-        state = jax.lax.cond(actor_due, lambda state: actor_and_targets(state, batch), lambda state: state, state)
-        return state._replace(step=state.step + 1), {**metrics, **state.actor_metrics}
-
-    def critic_only_update(state: State, batch: Batch, key: jax.Array):
+    def critic_update(state: State, batch: Batch, key: jax.Array):
         state, metrics = critic_step(state, batch, key)
         return state._replace(step=state.step + 1), {**metrics, **state.actor_metrics}
 
@@ -114,11 +109,12 @@ def build(choices: Mapping[str, Any], obs_dim: int, act_dim: int) -> Algorithm:
         state = actor_and_targets(state, batch)
         return state._replace(step=state.step + 1), {**metrics, **state.actor_metrics}
 
-    def branches(hp):
-        return ((1.0 - 1.0 / delay, critic_only_update), (1.0 / delay, critic_and_actor_update))
+    def actor_due(hp: dict[str, jax.Array], step: jax.Array) -> jax.Array:
+        """1 on every policy_delay-th step (steps delay - 1, 2 delay - 1, ...), else 0."""
+        return ((step + 1) % delay == 0).astype(jnp.int32)
 
     def act(state: State, observations, key, deterministic: bool):
         """The deterministic policy either way: offline training needs no exploration noise."""
         return policy.apply({"params": state.policy.params}, observations)
 
-    return Algorithm(init, update, act, branches)
+    return Algorithm(init, Phases(actor_due, (critic_update, critic_and_actor_update)), act)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import jax
@@ -51,20 +51,30 @@ class Unroll(NamedTuple):
     terminal: jax.Array  # [B] float32, 1.0 when the episode ended in a terminal
 
 
+class Phases(NamedTuple):
+    """An update that runs one of several plain updates at each step: updates[of(hp, step)], chosen by a
+    traced lax.switch on the step counter, so the step boundaries are numbers in the state, not new
+    compilations. Called like any update; agents.flops counts each phase apart, weighted by its share of the
+    steps (XLA would count a switch at its dearest branch).
+
+    of(hp, step) -> int32 index into updates; each update has the signature of Algorithm.update.
+    """
+
+    of: Callable[[dict[str, jax.Array], jax.Array], jax.Array]
+    updates: tuple[Callable[[Any, Batch, jax.Array], tuple[Any, dict[str, jax.Array]]], ...]
+
+    def __call__(self, state: Any, batch: Any, key: jax.Array):
+        return jax.lax.switch(self.of(state.hp, state.step), self.updates, state, batch, key)
+
+
 class Algorithm(NamedTuple):
     """What one algorithm module builds from its static choices (`build(choices, obs_dim, act_dim)`).
 
     init(key, hp) -> state, where hp is {name: float32 scalar} and the state keeps it (a `.hp` field) and a
-    step counter (a `.step` field); update(state, batch, key) -> (state, metrics); act(state, obs, key,
-    deterministic) -> actions in [-1, 1]. All pure; `deterministic` is a Python bool.
-
-    XLA's cost analysis counts a lax.cond at its dearer branch. An update that branches (TD3+BC's delayed
-    actor, OnestepRL's phases) names its branches for honest FLOP counts: branches(hp) -> ((share of the
-    steps, branch-free update with the same signature), ...); None means `update` has no branches.
-    It also counts a loop's body once: an update with a loop (CRR's chunked evaluation of sampled actions)
-    names a loop-free equivalent the same way. A loop too long to write out whose cost is linear in its
-    trip count S (MuZero's search simulations) names the programs with 1 and 2 iterations written out,
-    weighted 2 - S and S - 1.
+    step counter (a `.step` field); update(state, batch, key) -> (state, metrics), a plain function or, for
+    an algorithm that runs different updates at different steps (TD3+BC's delayed actor, IQL non-joint's and
+    OnestepRL's phases), a `Phases`; act(state, obs, key, deterministic) -> actions in [-1, 1]. All pure;
+    `deterministic` is a Python bool.
 
     sample(data, key, batch_size) draws one update's batch from the device data; None means transitions
     uniformly from a Batch (agents.train.sample_batch). An algorithm that trains on sub-trajectories sets
@@ -74,6 +84,5 @@ class Algorithm(NamedTuple):
     init: Callable[[jax.Array, dict[str, jax.Array]], Any]
     update: Callable[[Any, Batch, jax.Array], tuple[Any, dict[str, jax.Array]]]
     act: Callable[[Any, jax.Array, jax.Array, bool], jax.Array]
-    branches: Callable[[Mapping[str, float]], tuple[tuple[float, Callable], ...]] | None = None
     sample: Callable[[Any, jax.Array, int], Any] | None = None
     episodic: bool = False

@@ -2,7 +2,7 @@
 
 For each agent (obs 17, act 6, batch 256, 256-256 networks, otherwise its preset):
   <preset>.steps_per_s     gradient steps per second of the fused loop (train_chunk, lax.scan in one jit)
-  <preset>.gflop_per_update  XLA's cost analysis of one compiled update (branches weighted by their share)
+  <preset>.gflop_per_update  XLA's cost analysis of one update (agents.flops: phases by share, loops per iteration)
   <preset>.roofline_share  achieved FLOP/s over the float32 matmul roofline, timed in the same rounds
   <preset>.fused_speedup   fused loop over one jitted call per step (sample + update) from Python
   <preset>.eval_episodes_per_s  evaluation speed: 1000-step dmc:cheetah-run episodes per second in the

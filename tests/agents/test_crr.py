@@ -7,14 +7,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from stepping import OBS, agent_and_state, assert_chunk_equals_steps, dataset
+from stepping import agent_and_state, assert_chunk_equals_steps, dataset
 
 from agents import crr
 from agents.networks import critic_ensemble, gaussian_policy, net_spec
 from agents.train import sample_batch
 
 CHUNK = 4
-N_SAMPLES = 64  # 64 samples x batch 64 > agents.chunks.FORWARD_ROWS: the update evaluates them in 2 chunks of 32
+N_SAMPLES = 64
 
 
 def test_advantage_baselines_are_the_mean_or_max_of_the_sampled_q():
@@ -116,15 +116,3 @@ def test_train_chunk_equals_the_same_steps_one_at_a_time(preset):
                           (state.target_policy, fused.target_policy), (state.target_critic, fused.target_critic)]:
         moved = [not np.array_equal(a, b) for a, b in zip(jax.tree.leaves(before), jax.tree.leaves(after), strict=True)]
         assert all(moved)
-
-
-def test_the_flop_count_includes_every_chunk_of_sampled_actions():
-    """XLA counts a loop's body once; CRR hands flops_per_update its one-piece update instead."""
-    agent, state = agent_and_state("crr_plus", {"crr.n_samples": N_SAMPLES})
-    batch, key = sample_batch(dataset(), jax.random.key(0), agent.batch_size), jax.random.key(1)
-    chunk_hidden = 2 * (32 * 64) * 32 * 32 * 2  # one chunk's hidden-layer matmuls: 2 critics, 2 FLOP per MAC
-    counted = agent.flops_per_update(state, batch, key)
-    assert counted > 2 * chunk_hidden
-    chunked = crr.build(agent.static, OBS, 2).update
-    plain = float(jax.jit(chunked).lower(state, batch, key).compile().cost_analysis()["flops"])
-    assert counted - plain > chunk_hidden  # a plain count of the chunked program misses one chunk

@@ -13,6 +13,7 @@ from agents import iql
 from agents.choices import resolve
 from agents.networks import Critic, critic_ensemble, net_spec
 from agents.train import sample_batch
+from agents.types import Phases
 
 CHUNK = 8
 
@@ -47,7 +48,6 @@ def test_awr_weights_are_clipped_exponentials_without_gradient():
 def test_phase_boundary_and_the_phase_lr_schedule():
     hp = {"total_steps": jnp.float32(10.0), "policy_lr": jnp.float32(1e-3), "policy_lr_schedule": jnp.float32(1.0)}
     assert float(iql.phase_boundary(hp, jnp.float32(0.3))) == 3.0
-    assert iql.python_boundary({"total_steps": 10.0}, 0.3) == 3.0
     start, end = jnp.float32(4.0), jnp.float32(10.0)
     for step, factor in [(4, 1.0), (7, 0.5), (10, 0.0)]:
         got = iql.phase_policy_learning_rate(hp, jnp.int32(step), start, end)
@@ -109,9 +109,9 @@ def test_joint_trains_every_network_every_step():
         assert not same(a.target_critic, b.target_critic)
 
 
-def test_non_joint_flops_count_each_phase_by_its_share():
+def test_non_joint_runs_the_critic_phase_then_the_policy_phase():
     agent, state = agent_and_state("iql_nonjoint", {"iql.critic_fraction": 0.25}, total_steps=CHUNK)
-    branches = iql.build(agent.static, agent.obs_dim, agent.act_dim).branches
-    shares = branches({name: float(value) for name, value in state.hp.items()})
-    assert [share for share, _ in shares] == [0.25, 0.75]
-    assert iql.build(resolve("iql", SMALL), agent.obs_dim, agent.act_dim).branches is None
+    update = iql.build(agent.static, agent.obs_dim, agent.act_dim).update
+    assert isinstance(update, Phases) and len(update.updates) == 2
+    assert [int(update.of(state.hp, jnp.int32(step))) for step in range(CHUNK)] == [0, 0] + [1] * 6
+    assert not isinstance(iql.build(resolve("iql", SMALL), agent.obs_dim, agent.act_dim).update, Phases)

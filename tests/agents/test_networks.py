@@ -2,13 +2,14 @@
 state-dependent std, twin critics as one vmapped network."""
 
 import math
-import re
+from unittest import mock
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from agents import cpu
 from agents.choices import resolve
 from agents.networks import (
     LOG_STD_MAX,
@@ -47,49 +48,12 @@ def by_hand(params, x, spec):
 
 @pytest.mark.parametrize("activation", ["relu", "elu"])
 @pytest.mark.parametrize("layer_norm", [False, True])
-@pytest.mark.parametrize("features_first", [False, True])
-def test_mlp_is_dense_then_layer_norm_then_activation(activation, layer_norm, features_first):
+def test_mlp_is_dense_then_layer_norm_then_activation(activation, layer_norm):
     spec = NetSpec((32, 16), activation, layer_norm, "ort-1.41")
     params = mlp_params(spec)
     x = jax.random.normal(jax.random.key(1), (3, 5, OBS))
-    np.testing.assert_allclose(MLP(spec, ACT, features_first).apply({"params": params}, x),
+    np.testing.assert_allclose(MLP(spec, ACT).apply({"params": params}, x),
                                by_hand(params, x, spec), rtol=2e-4, atol=2e-5)
-
-
-def test_both_layouts_have_the_same_values_and_gradients():
-    """Features first is a layout, not a function: same parameters, same Q, same gradients with respect to
-    the parameters and to the actions (the actor's), with states broadcast over sampled actions."""
-    spec = NetSpec((32, 32), "elu", True, "lecun")
-    rows, features = critic_ensemble(spec, 2), critic_ensemble(spec, 2, features_first=True)
-    obs, act = jax.random.normal(jax.random.key(0), (5, OBS)), jax.random.uniform(jax.random.key(1), (3, 5, ACT))
-    params = rows.init(jax.random.key(2), obs, act[0])["params"]
-    assert jax.tree.structure(params) == jax.tree.structure(features.init(jax.random.key(2), obs, act[0])["params"])
-
-    def loss(critic):
-        return lambda p, a: jnp.sum(jnp.sin(critic.apply({"params": p}, obs, a)))
-
-    (value_r, grads_r), (value_f, grads_f) = (jax.value_and_grad(loss(c), argnums=(0, 1))(params, act)
-                                              for c in (rows, features))
-    np.testing.assert_allclose(value_f, value_r, rtol=1e-5)
-    for a, b in zip(jax.tree.leaves(grads_f), jax.tree.leaves(grads_r), strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6)
-
-
-@pytest.mark.parametrize("state_dependent_std", [False, True])
-def test_the_policy_is_the_same_distribution_in_both_layouts(state_dependent_std):
-    config = {**resolve("bc", {"hidden_dims": [32, 32], "layer_norm": True}), "state_dependent_std": state_dependent_std}
-    rows, features = gaussian_policy(config, ACT), gaussian_policy(config, ACT, features_first=True)
-    obs = jax.random.normal(jax.random.key(0), (5, OBS))
-    params = rows.init(jax.random.key(1), obs)["params"]
-    assert jax.tree.structure(params) == jax.tree.structure(features.init(jax.random.key(1), obs)["params"])
-
-    def loss(policy):
-        return lambda p: jnp.sum(policy.apply({"params": p}, obs).sample_and_log_prob(jax.random.key(2))[1])
-
-    (value_r, grads_r), (value_f, grads_f) = (jax.value_and_grad(loss(p))(params) for p in (rows, features))
-    np.testing.assert_allclose(value_f, value_r, rtol=1e-5)
-    for a, b in zip(jax.tree.leaves(grads_f), jax.tree.leaves(grads_r), strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6)
 
 
 def test_layer_norm_adds_parameters_and_normalises_each_hidden_layer():
@@ -204,42 +168,15 @@ def primitives(jaxpr, name: str) -> list:
     return found
 
 
-@pytest.mark.parametrize("features_first", [False, True])
-def test_every_product_of_a_rows_first_ensemble_is_batched_over_its_members(features_first):
-    """Rows first, the inputs are broadcast to the members, so the first layer too is a batched product
-    ([n, rows, width] as it is), not one shared-input matmul whose output later ops read transposed.
-    Features first keeps the shared inputs (their first-layer output is features first either way)."""
+def test_each_layer_of_an_ensemble_is_one_product_over_its_members():
+    """The ensemble is vmapped: one product per layer for both members, not one per member."""
     spec = NetSpec((16, 16), "relu", True, "lecun")
-    critic = critic_ensemble(spec, 2, features_first)
+    critic = critic_ensemble(spec, 2)
     obs, act = jnp.ones((5, OBS)), jnp.ones((5, ACT))
     params = critic.init(jax.random.key(0), obs, act)
-    dots = primitives(jax.make_jaxpr(lambda p: critic.apply(p, obs, act))(params).jaxpr, "dot_general")
-    batched = [eqn.params["dimension_numbers"][1] != ((), ()) for eqn in dots]
+    with mock.patch.object(cpu, "enabled", lambda: False):
+        dots = primitives(jax.make_jaxpr(lambda p: critic.apply(p, obs, act))(params).jaxpr, "dot_general")
     assert len(dots) == 3
-    assert batched == ([True] * 3 if not features_first else [False, True, True])
-
-
-def test_a_concatenated_first_layer_computes_only_the_input_gradients_used():
-    """Q(s, a)'s gradient with respect to a alone (the actor's) multiplies by the actions' rows of the
-    kernel only; the gradients equal autodiff's of the concatenation."""
-    from agents.layers import _project_rows_first_concatenated
-
-    kernel = jax.random.normal(jax.random.key(0), (OBS + ACT, 32))
-    obs, act = jax.random.normal(jax.random.key(1), (7, OBS)), jax.random.normal(jax.random.key(2), (7, ACT))
-    g = jax.random.normal(jax.random.key(3), (7, 32))
-
-    def loss(project):
-        return lambda k, o, a: jnp.sum(jnp.sin(project(k, o, a)) * g)
-
-    ours = jax.grad(loss(lambda k, o, a: _project_rows_first_concatenated(k, (o, a))), argnums=(0, 1, 2))
-    reference = jax.grad(loss(lambda k, o, a: jnp.concatenate([o, a], -1) @ k), argnums=(0, 1, 2))
-    for a, b in zip(ours(kernel, obs, act), reference(kernel, obs, act), strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)
-    actions_only = jax.jit(jax.grad(loss(lambda k, o, a: _project_rows_first_concatenated(k, (o, a))), argnums=2))
-    compiled = actions_only.lower(kernel, obs, act).compile().as_text()
-    products = re.findall(r"= (f32\[[\d,]+\])\S* dot\(", compiled)
-    assert f"f32[7,{ACT}]" in products  # the actions' gradient
-    assert f"f32[7,{OBS + ACT}]" not in products and f"f32[7,{OBS}]" not in products
 
 
 def test_critic_broadcasts_states_over_sampled_actions():
@@ -254,36 +191,15 @@ def test_critic_broadcasts_states_over_sampled_actions():
     assert value.apply(value.init(jax.random.key(0), obs), obs).shape == (5,)  # V(s) without actions
 
 
-def test_broadcast_leading_has_the_gradient_of_broadcast_to():
-    from agents.layers import broadcast_leading
-
-    g = jax.random.normal(jax.random.key(0), (3, 4, 5, 6))
-    for x_shape in [(5, 6), (1, 6), (4, 5, 6), (1, 5, 1)]:
-        x = jnp.ones(x_shape)
-        ours = jax.vjp(lambda x: broadcast_leading(x, g.shape), x)[1](g)[0]
-        reference = jax.vjp(lambda x: jnp.broadcast_to(x, g.shape), x)[1](g)[0]
-        assert ours.shape == x_shape
-        np.testing.assert_allclose(ours, reference, rtol=1e-5, atol=1e-5)
-
-
-@pytest.mark.parametrize("features_first", [False, True])
-def test_split_first_layer_equals_the_concatenated_one(features_first):
+def test_states_broadcast_over_sampled_actions_equal_repeated_states():
     spec = NetSpec((16,), "relu", False, "lecun")
-    critic = Critic(spec, features_first)
+    critic = Critic(spec)
     obs, act = jax.random.normal(jax.random.key(0), (5, OBS)), jax.random.uniform(jax.random.key(1), (3, 5, ACT))
     params = critic.init(jax.random.key(2), obs, act[0])["params"]
     repeated = jnp.broadcast_to(obs, (3, 5, OBS))
-    split_grad = jax.grad(lambda p: critic.apply({"params": p}, obs, act).sum())(params)
-    concat_grad = jax.grad(lambda p: critic.apply({"params": p}, repeated, act).sum())(params)
+    broadcast_grad = jax.grad(lambda p: critic.apply({"params": p}, obs, act).sum())(params)
+    repeated_grad = jax.grad(lambda p: critic.apply({"params": p}, repeated, act).sum())(params)
     np.testing.assert_allclose(critic.apply({"params": params}, obs, act),
                                critic.apply({"params": params}, repeated, act), rtol=1e-5, atol=1e-6)
-    for a, b in zip(jax.tree.leaves(split_grad), jax.tree.leaves(concat_grad), strict=True):
+    for a, b in zip(jax.tree.leaves(broadcast_grad), jax.tree.leaves(repeated_grad), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
-
-
-def test_elu_matches_flax_and_its_gradient():
-    from agents.networks import elu
-
-    x = jnp.linspace(-6.0, 3.0, 1001)
-    np.testing.assert_allclose(elu(x), jax.nn.elu(x), atol=1e-7)
-    np.testing.assert_allclose(jax.vmap(jax.grad(elu))(x), jax.vmap(jax.grad(jax.nn.elu))(x), atol=1e-6)

@@ -27,9 +27,8 @@ def onestep_agent(**overrides):
 def test_phase_of_each_step():
     _, state = onestep_agent()
     assert [int(onestep.phase_of(state.hp, jnp.int32(step))) for step in range(TOTAL + 2)] == PHASES + [2, 2]
-    shares = onestep.build(onestep_agent()[0].static, OBS, 2).branches(
-        {name: float(value) for name, value in state.hp.items()})
-    np.testing.assert_allclose([share for share, _ in shares], [0.3, 0.3, 0.4], rtol=1e-6)
+    update = onestep.build(onestep_agent()[0].static, OBS, 2).update
+    assert [int(update.of(state.hp, jnp.int32(step))) for step in range(TOTAL)] == PHASES
 
 
 def test_each_phase_trains_only_its_network_and_pi_starts_from_beta():

@@ -1,0 +1,173 @@
+"""Speed work for XLA's CPU backend, switched on in one place: `enabled()`, true when JAX's default backend is
+the CPU. agents.networks asks it; the algorithm modules never do, and on a GPU or TPU every network is plain
+flax. Each piece computes the same function as the plain layers, from the same parameter tree, and stays only
+because it buys >= 5% of some preset's update on the CPU in a paired A/B (docs/PERFORMANCE.md):
+
+- `elu`: exp(min(x, 0)) - 1 below zero in place of expm1, which XLA's CPU backend evaluates slowly.
+- `FeaturesFirstMLP`: the critics' MLP with its activations laid out [features, ...rows] instead of flax's
+  [...rows, features]. Each weight gradient is then a product of two row-contiguous matrices; rows first
+  it is x^T g, which XLA's CPU backend runs through a slower transposed GEMM. It pays where gradients
+  flow back through many rows (CQL's critics, over 1 + 3n actions per state).
+- `mean_value_and_grad`: the gradient of a mean over states accumulated over chunks of the states whose
+  rows stay in cache between the forward and the backward kernels of each layer (CQL's critics).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+
+def enabled() -> bool:
+    """Whether the CPU speed work is used: JAX's default backend is the CPU."""
+    return jax.default_backend() == "cpu"
+
+
+GRADIENT_ROWS = 2560  # the most rows of one chunk of `mean_value_and_grad`
+
+
+def elu(x: jnp.ndarray) -> jnp.ndarray:
+    """nn.elu with exp in place of expm1; the two differ by < 1e-7 in absolute value."""
+    return jnp.where(x > 0, x, jnp.exp(jnp.minimum(x, 0.0)) - 1.0)
+
+
+class FeaturesFirstMLP(nn.Module):
+    """agents.networks.MLP (same parameters, same values) with features-first activations inside: the
+    inputs [...rows, width] are concatenated and projected straight to [width, ...rows], and only the
+    narrow output is moved back to [...rows, out_dim]."""
+
+    hidden_dims: tuple[int, ...]
+    out_dim: int
+    activation: Callable
+    layer_norm: bool
+    hidden_init: Callable
+    last_init: Callable
+
+    @nn.compact
+    def __call__(self, x: jnp.ndarray) -> jnp.ndarray:
+        widths = (*self.hidden_dims, self.out_dim)
+        inits = (self.hidden_init,) * len(self.hidden_dims) + (self.last_init,)
+        x = _Dense(widths[0], inits[0], name="Dense_0")(x, rows_first=True)
+        for i, (width, init) in enumerate(zip(widths[1:], inits[1:], strict=True), start=1):
+            if self.layer_norm:
+                x = _LayerNorm(name=f"LayerNorm_{i - 1}")(x)
+            x = _Dense(width, init, name=f"Dense_{i}")(self.activation(x))
+        return jnp.moveaxis(x, 0, -1)
+
+
+class _Dense(nn.Module):
+    """kernel^T x + bias on features-first x [in, ...rows] (or, rows_first, on x [...rows, in]) ->
+    [features, ...rows]; flax's nn.Dense parameters."""
+
+    features: int
+    kernel_init: Callable
+
+    @nn.compact
+    def __call__(self, x: jnp.ndarray, rows_first: bool = False) -> jnp.ndarray:
+        kernel = self.param("kernel", self.kernel_init, (x.shape[-1 if rows_first else 0], self.features))
+        bias = self.param("bias", nn.initializers.zeros, (self.features,))
+        out = (_project_rows_in if rows_first else _project)(kernel, x)
+        return out + _along_features(bias, out.ndim)
+
+
+class _LayerNorm(nn.Module):
+    """flax's nn.LayerNorm (parameters, eps, values) over the features axis of features-first x."""
+
+    epsilon: float = 1e-6
+
+    @nn.compact
+    def __call__(self, x: jnp.ndarray) -> jnp.ndarray:
+        scale = self.param("scale", nn.initializers.ones, (x.shape[0],))
+        bias = self.param("bias", nn.initializers.zeros, (x.shape[0],))
+        centred = x - x.mean(axis=0, keepdims=True)
+        normalised = centred * jax.lax.rsqrt(jnp.mean(centred * centred, axis=0, keepdims=True) + self.epsilon)
+        return normalised * _along_features(scale, x.ndim) + _along_features(bias, x.ndim)
+
+
+def _along_features(vector: jnp.ndarray, ndim: int) -> jnp.ndarray:
+    return vector.reshape((-1,) + (1,) * (ndim - 1))
+
+
+# The products below have their gradients written out so that they stay features first: autodiff's
+# transpose of a tensordot puts the rows first and transposes them back, a copy of every activation.
+
+
+@jax.custom_vjp
+def _project(kernel: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
+    """kernel^T x: [in, out] and [in, ...rows] -> [out, ...rows]. The barrier keeps the small transposed
+    kernel a real array: folded into the product as a transposed operand, it sends the product to a
+    slower kernel."""
+    return jnp.tensordot(jax.lax.optimization_barrier(kernel.T), x, axes=1)
+
+
+def _project_fwd(kernel, x):
+    return _project(kernel, x), (kernel, x)
+
+
+def _project_bwd(residuals, g):
+    kernel, x = residuals
+    rows = tuple(range(1, x.ndim))
+    return jax.lax.dot_general(x, g, ((rows, rows), ((), ()))), jnp.tensordot(kernel, g, axes=1)
+
+
+_project.defvjp(_project_fwd, _project_bwd)
+
+
+@jax.custom_vjp
+def _project_rows_in(kernel: jnp.ndarray, x: jnp.ndarray) -> jnp.ndarray:
+    """kernel^T x^T: [in, out] and a narrow rows-first [...rows, in] (the network's inputs) ->
+    [out, ...rows]. The weight gradient reads x as it is (g x: [out, rows] [rows, in]) instead of
+    transposing the wide g."""
+    return _project(kernel, jnp.moveaxis(x, -1, 0))
+
+
+def _project_rows_in_fwd(kernel, x):
+    return _project_rows_in(kernel, x), (kernel, x)
+
+
+def _project_rows_in_bwd(residuals, g):
+    kernel, x = residuals
+    rows = tuple(range(x.ndim - 1))
+    kernel_grad_t = jax.lax.dot_general(g, x, ((tuple(r + 1 for r in rows), rows), ((), ())))
+    return kernel_grad_t.T, jnp.moveaxis(jnp.tensordot(kernel, g, axes=1), 0, -1)
+
+
+_project_rows_in.defvjp(_project_rows_in_fwd, _project_rows_in_bwd)
+
+
+def mean_value_and_grad(objective: Callable, params: Any, per_state: tuple[tuple[jax.Array, int], ...]):
+    """jax.value_and_grad(objective, has_aux=True)(params, *arrays) for an objective whose value and aux
+    are means over B states, each state's term depending on that state's entries alone; per_state holds
+    (array, the axis of its B states). On the CPU backend: the mean over equal chunks of the states, one
+    chunk at a time (lax.scan), each of at most GRADIENT_ROWS rows; the same values."""
+    arrays = [x for x, _ in per_state]
+    value_and_grad = jax.value_and_grad(objective, has_aux=True)
+    n_states = per_state[0][0].shape[per_state[0][1]]
+    rows_per_state = max(math.prod(x.shape[:-1]) for x in arrays) // n_states
+    chunks = _n_chunks(n_states, rows_per_state) if enabled() else 1
+    if chunks == 1:
+        return value_and_grad(params, *arrays)
+
+    def split(x, axis):  # [..., B, ...] -> [chunks, ..., B / chunks, ...]
+        return jnp.moveaxis(x.reshape(x.shape[:axis] + (chunks, -1) + x.shape[axis + 1:]), axis, 0)
+
+    def accumulate(totals, chunk):
+        (value, aux), grads = value_and_grad(params, *chunk)
+        return jax.tree.map(jnp.add, totals, (value, grads)), aux
+
+    zeros = (jnp.zeros(()), jax.tree.map(jnp.zeros_like, params))
+    (value, grads), aux = jax.lax.scan(accumulate, zeros, tuple(split(x, axis) for x, axis in per_state))
+    mean = functools.partial(jnp.mean, axis=0)
+    return (value / chunks, jax.tree.map(mean, aux)), jax.tree.map(lambda total: total / chunks, grads)
+
+
+def _n_chunks(n_states: int, rows_per_state: int) -> int:
+    """The fewest equal chunks of the states with at most GRADIENT_ROWS rows each (one state each at least)."""
+    return min(k for k in range(1, n_states + 1)
+               if n_states % k == 0 and (n_states // k * rows_per_state <= GRADIENT_ROWS or k == n_states))
