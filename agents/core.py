@@ -17,7 +17,7 @@ import jax.numpy as jnp
 
 from agents import bc, cql, crr, iql, muzero, onestep, sac, td3_bc
 from agents.choices import agent_choices, split
-from agents.train import make_train_chunk, sample_batch
+from agents.train import make_train_chunk, sample_batch, sample_stacked
 from agents.types import Algorithm
 
 BUILDERS: dict[str, Callable[[Mapping[str, Any], int, int], Algorithm]] = {
@@ -67,8 +67,18 @@ class Agent:
         def chunk_many(states, data, keys, n_steps):
             return jax.vmap(lambda state, key: chunk(state, data, key, n_steps))(states, keys)
 
+        def chunk_stacked(states, data, datasets, sizes, keys, n_steps):
+            def member(state, dataset, size, key):
+                def sample(data, key, batch_size):
+                    return sample_stacked(data, dataset, size, key, batch_size)
+
+                return make_train_chunk(algorithm.update, self.batch_size, sample)(state, data, key, n_steps)
+
+            return jax.vmap(member)(states, datasets, sizes, keys)
+
         self._init_many = jax.jit(self._counted("init_many", jax.vmap(algorithm.init)))
         self._train_chunk_many = jax.jit(self._counted("train_chunk_many", chunk_many), static_argnums=3)
+        self._train_chunk_stacked = jax.jit(self._counted("train_chunk_stacked", chunk_stacked), static_argnums=5)
 
     def _counted(self, name: str, fn: Callable) -> Callable:
         @functools.wraps(fn)
@@ -122,6 +132,17 @@ class Agent:
         """`train_chunk` of each of K stacked states (from `init_many`) with its own key, vmapped into one
         program on the shared `data`: member k equals `train_chunk(state_k, data, keys[k], n_steps)`."""
         return self._train_chunk_many(states, data, keys, int(n_steps))
+
+    def train_chunk_stacked(self, states: Any, data: Any, datasets: jax.Array, sizes: jax.Array,
+                            keys: jax.Array, n_steps: int):
+        """`train_chunk_many` over several datasets: `data` is a Batch of D datasets stacked on a leading axis
+        and padded to one length; member k samples from the first sizes[k] rows of dataset datasets[k], so
+        it equals `train_chunk(state_k, that dataset alone, keys[k], n_steps)`. Transitions only (not
+        `episodic` agents, whose samplers read Episodes)."""
+        if self.episodic:
+            raise AgentError(f"{self.algo} samples sub-trajectories: train_chunk_stacked takes transitions only")
+        return self._train_chunk_stacked(states, data, jnp.asarray(datasets, jnp.int32),
+                                         jnp.asarray(sizes, jnp.int32), keys, int(n_steps))
 
     def flops_per_update(self, state: Any, batch: Any, key: jax.Array) -> float:
         """FLOPs of one update by XLA's cost analysis of the compiled program. XLA counts a lax.cond at its

@@ -23,6 +23,13 @@ def sample_batch(data: Batch, key: jax.Array, batch_size: int) -> Batch:
     return jax.tree.map(lambda column: column[indices], data)
 
 
+def sample_stacked(data: Batch, dataset: jax.Array, size: jax.Array, key: jax.Array, batch_size: int) -> Batch:
+    """`sample_batch` from dataset `dataset` of several stacked on a leading axis (padded to one length) that
+    holds `size` rows: the same key draws the same rows as `sample_batch` on that dataset alone."""
+    indices = jax.random.randint(key, (batch_size,), 0, size)
+    return jax.tree.map(lambda column: column[dataset, indices], data)
+
+
 def make_train_chunk(update: Callable, batch_size: int, sample: Callable = sample_batch) -> Callable:
     """train_chunk(state, data, key, n_steps) -> (state, metrics averaged over the n steps); each step's
     batch is sample(data, key, batch_size)."""

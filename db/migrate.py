@@ -34,7 +34,7 @@ MIGRATIONS = Path(__file__).resolve().parent / "migrations"
 VERSION_TABLE = "ablate_alembic_version"
 # The newest script's revision, so that opening a store at head needs no Alembic import (a worker process
 # starts faster); tests/db/test_db_schema.py checks it against the scripts.
-HEAD = "0004"
+HEAD = "0005"
 _PG_LOCK_KEY = 0x61626C617465  # "ablate": the advisory lock that serialises schema changes
 
 

@@ -62,6 +62,8 @@ class Job:
     error: str | None = None
     code_version: str | None = None
     activity: str | None = None  # running: what its worker does before training (None: it trains)
+    device: str | None = None  # where its latest attempt trains ('cpu', 'cuda:0 NVIDIA H100', ...)
+    pack_size: int | None = None  # jobs its latest attempt was claimed with, itself included (1: alone)
 
 
 class Checkpoint(NamedTuple):

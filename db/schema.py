@@ -103,6 +103,8 @@ jobs = Table(
     Column("error", Text),  # the latest failure's text
     Column("code_version", String(64)),  # the ablate version of the latest attempt
     Column("activity", Text),  # while running: what the worker does before training (e.g. making its dataset)
+    Column("device", String(200)),  # where the latest attempt trains, e.g. 'cuda:0 NVIDIA H100' or 'cpu'
+    Column("pack_size", Integer),  # jobs its worker claimed with it to train as one program (1: alone)
     CheckConstraint("status IN ('" + "', '".join(STATUSES) + "')", name="status"),
     CheckConstraint("attempts >= 0 AND max_attempts >= 1", name="attempts"),
     Index(None, "status", "id"),  # claim: the oldest pending job

@@ -2,7 +2,8 @@
 
 - Atomic claim: one statement picks the oldest pending job and leases it (SQLite: `UPDATE ... RETURNING`
   inside BEGIN IMMEDIATE; PostgreSQL: the same with `FOR UPDATE SKIP LOCKED`), so two workers never get
-  the same job from one pending state. On SQLite a writer waits for the lock (up to 30 s) instead of
+  the same job from one pending state. A pack (`claim_pack`: jobs one program trains together) is picked
+  and leased in one transaction the same way. On SQLite a writer waits for the lock (up to 30 s) instead of
   failing with 'database is locked'.
 - At-least-once delivery: a worker extends its lease by heartbeats. One that dies stops; `requeue_expired`
   (run by every worker pool, every few seconds) puts a job whose lease expired back to pending, or fails it
@@ -20,7 +21,7 @@ back without counting the attempt. Open one Store per process (spawned workers o
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Hashable, Iterable, Iterator, Sequence
 from contextlib import AbstractContextManager, contextmanager
 from datetime import UTC, datetime, timedelta
 
@@ -28,7 +29,7 @@ from sqlalchemy import Connection, Engine, case, delete, func, literal, null, se
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.exc import OperationalError
 
-from db import locks, migrate, planning, progress
+from db import locks, migrate, packing, planning, progress
 from db.engine import make_engine, shown, writer
 from db.errors import StoreError
 from db.filters import JobFilter, conditions
@@ -59,6 +60,10 @@ def open_store(url: str, clock: Callable[[], datetime] | None = None) -> Store:
 
 def _now() -> datetime:
     return datetime.now(UTC)
+
+
+def _not_on(datasets: Sequence[str]) -> list:
+    return [jobs.c.dataset.not_in(list(datasets))] if datasets else []
 
 
 class Store:
@@ -125,40 +130,78 @@ class Store:
         filter: JobFilter | None = None,
         code_version: str | None = None,
         skip_datasets: Sequence[str] = (),
+        device: str | None = None,
     ) -> Job | None:
         """Lease the oldest pending job (matching `filter`, on none of `skip_datasets`) to `worker`, or None
-        when there is none."""
-        now = self._now()
+        when there is none. `device`: where the worker trains it (stored with the job)."""
         with self._write() as connection:
-            skipped = [jobs.c.dataset.not_in(list(skip_datasets))] if skip_datasets else []
             candidate = (
                 select(jobs.c.id)
-                .where(jobs.c.status == "pending", *conditions(connection, filter), *skipped)
+                .where(jobs.c.status == "pending", *conditions(connection, filter), *_not_on(skip_datasets))
                 .order_by(jobs.c.id)
                 .limit(1)
                 .with_for_update(skip_locked=True)
                 .correlate(None)
             )
-            values = dict(
-                status="running",
-                worker=worker,
-                attempts=jobs.c.attempts + 1,
-                heartbeat_at=now,
-                lease_expires_at=now + timedelta(seconds=lease_seconds),
-                started_at=now,
-                finished_at=None,
-                activity=None,
-            )
-            if code_version is not None:
-                values["code_version"] = code_version
             statement = (
                 update(jobs)
                 .where(jobs.c.id == candidate.scalar_subquery())
-                .values(**values)
+                .values(**self._claimed(worker, lease_seconds, code_version, device, 1))
                 .returning(*jobs.c)
             )
             row = connection.execute(statement).first()
         return None if row is None else job_from_row(row)
+
+    def claim_pack(
+        self,
+        worker: str,
+        lease_seconds: float,
+        size: int,
+        key: Callable[[dict], Hashable | None],
+        filter: JobFilter | None = None,
+        code_version: str | None = None,
+        skip_datasets: Sequence[str] = (),
+        device: str | None = None,
+        window: int = packing.WINDOW,
+    ) -> list[Job]:
+        """Lease a pack to `worker` in ONE transaction: the oldest pending job (as `claim` picks it) and up to
+        size - 1 more whose `key(config)` equals its own (not None), oldest first, from the next `window`
+        pending jobs of its algorithm and length (see db.packing). [] when nothing is pending; each job
+        records the pack's size. The lease, heartbeats and every other transition stay per job."""
+        if size < 1:
+            raise ValueError(f"a pack holds at least one job, not {size}")
+        with self._write() as connection:
+            terms = [*conditions(connection, filter), *_not_on(skip_datasets)]
+            ids = packing.pick(connection, terms, size, key, window)
+            if not ids:
+                return []
+            statement = (
+                update(jobs)
+                .where(jobs.c.id.in_(ids))
+                .values(**self._claimed(worker, lease_seconds, code_version, device, len(ids)))
+                .returning(*jobs.c)
+            )
+            rows = connection.execute(statement).all()
+        return sorted((job_from_row(row) for row in rows), key=lambda job: job.id)
+
+    def _claimed(self, worker: str, lease_seconds: float, code_version: str | None, device: str | None,
+                 pack_size: int) -> dict:
+        now = self._now()
+        values = dict(
+            status="running",
+            worker=worker,
+            attempts=jobs.c.attempts + 1,
+            heartbeat_at=now,
+            lease_expires_at=now + timedelta(seconds=lease_seconds),
+            started_at=now,
+            finished_at=None,
+            activity=None,
+            device=device,
+            pack_size=pack_size,
+        )
+        if code_version is not None:
+            values["code_version"] = code_version
+        return values
 
     def heartbeat(
         self,

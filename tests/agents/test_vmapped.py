@@ -37,6 +37,27 @@ def test_each_member_of_a_vmapped_chunk_equals_its_job_trained_alone(preset, num
     assert not np.allclose(first, second)
 
 
+def test_members_on_stacked_datasets_of_different_sizes_each_equal_their_job_on_its_own_dataset():
+    config = resolve("iql", SMALL)
+    agent = make_agent(config, OBS, 2)
+    hp = hyperparameters(config, 100)
+    small, large = dataset(n=120, seed=1), dataset(n=300, seed=2)
+    stacked = jax.tree.map(lambda a, b: jax.numpy.stack([jax.numpy.pad(a, [(0, 300 - 120)] + [(0, 0)] * (a.ndim - 1)),
+                                                         b]), small, large)
+    sources, own = [1, 0, 1], [large, small, large]
+    init_keys = jax.random.split(jax.random.key(0), 3)
+    chunk_keys = jax.random.split(jax.random.key(1), 3)
+    states = agent.init_many(init_keys, [hp] * 3)
+    trained, _ = agent.train_chunk_stacked(states, stacked, sources, [len(d.rewards) for d in own], chunk_keys, 4)
+    for k in range(3):
+        alone, _ = agent.train_chunk(agent.init(init_keys[k], hp), own[k], chunk_keys[k], 4)
+        assert_trees_close(jax.tree.map(lambda leaf, k=k: leaf[k], trained), alone)
+    # the padding is never drawn: a member on the small dataset trains the same with garbage past its rows
+    poisoned = stacked._replace(rewards=stacked.rewards.at[0, 120:].set(jax.numpy.nan))
+    again, _ = agent.train_chunk_stacked(states, poisoned, sources, [300, 120, 300], chunk_keys, 4)
+    assert_trees_close(again, trained, rtol=0, atol=0)
+
+
 def test_init_many_checks_every_member_and_the_key_count():
     config = resolve("bc", SMALL)
     agent = make_agent(config, OBS, 2)

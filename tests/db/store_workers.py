@@ -53,3 +53,34 @@ def hold_a_lock(url: str, name: str, held) -> None:
         held.set()
         while True:
             time.sleep(1)
+
+
+def pack_key(config: dict):
+    """The key a packing worker would give: jobs of one `group` share a program."""
+    return config.get("group")
+
+
+def claim_packs_until_empty(url: str, worker: str, size: int, start, results) -> None:
+    """As claim_until_empty, with packs of up to `size` jobs of one group: report (worker, packs, lock errors)."""
+    try:
+        with open_store(url) as store:
+            results.put((worker, "ready", 0))
+            if not start.wait(60):
+                raise TimeoutError("never told to start")
+            packs, lock_errors = [], 0
+            while True:
+                try:
+                    pack = store.claim_pack(worker, 60, size, pack_key)
+                except OperationalError as error:
+                    if "locked" not in str(error):
+                        raise
+                    lock_errors += 1
+                    continue
+                if not pack:
+                    break
+                packs.append([(job.id, job.config["group"]) for job in pack])
+                for job in pack:
+                    assert store.finish(job.id, worker)
+            results.put((worker, packs, lock_errors))
+    except BaseException:
+        results.put((worker, None, traceback.format_exc()))
