@@ -1,7 +1,8 @@
 """`ablate run --workers N`: start N worker processes, keep them alive, show progress, stop cleanly.
 
 The pool never imports JAX. Each worker is a fresh `python -m ablate worker` process (so nothing is forked
-after JAX is imported), pinned to its own core when N <= cores, in a session of its own so that Ctrl-C
+after JAX is imported), pinned to its own core when N <= cores, on a GPU of its own round-robin where the
+machine has GPUs (several per GPU, each with its share of the memory: ablate.devices), in a session of its own so that Ctrl-C
 reaches the pool only and the pool forwards exactly one interrupt to each worker. When a worker dies the
 pool requeues its job at once (the lease protects jobs of workers on other machines) and starts another.
 
@@ -20,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ablate import settings
+from ablate.devices import Placement, placements, visible_gpus
 from ablate.worker import EXIT_DISK_FULL, EXIT_IDLE, EXIT_RECYCLE, GRACEFUL_SIGNALS
 
 
@@ -34,6 +36,7 @@ class Slot:
     finished: bool = False  # exited with nothing left to do (or its share of --max-jobs done)
     jobs_started: int = 0  # jobs earlier processes of this slot claimed and kept
     crashes: int = 0  # consecutive deaths without finishing a job
+    placement: Placement = field(default_factory=Placement)  # its GPU (and share of its memory), or the CPU
 
 
 @dataclass
@@ -48,6 +51,8 @@ class PoolOptions:
     linger: bool = False  # `ablate worker --linger`: stay while jobs run elsewhere (cluster tasks)
     log_dir: Path | None = None  # default $ABLATE_HOME/logs
     name_prefix: str | None = None  # workers are named <prefix>:w<slot>.<generation>; default host:pid
+    pack: int | str = 1  # `ablate worker --pack`: jobs each worker trains as one program
+    gpus: list[str] | None = None  # GPU ids to place workers on; None: this machine's (ablate.devices)
 
 
 def _shares(total: int | None, n: int) -> list[int | None]:
@@ -64,8 +69,10 @@ class Pool:
         self.filter, self.sweep = job_filter, sweep
         cpus = sorted(os.sched_getaffinity(0))
         pin = options.pin and options.workers <= len(cpus)
-        self.slots = [Slot(i, cpus[i] if pin else None, share)
-                      for i, share in enumerate(_shares(options.max_jobs, options.workers))]
+        self.gpus = visible_gpus() if options.gpus is None else list(options.gpus)
+        self.slots = [Slot(i, cpus[i] if pin else None, share, placement=placement)
+                      for i, (share, placement) in enumerate(zip(_shares(options.max_jobs, options.workers),
+                                                                 placements(options.workers, self.gpus), strict=True))]
         self.logs = options.log_dir or settings.home() / "logs"
         self.interrupts = 0  # Ctrl-Cs
         self.stopping = False  # asked to stop (Ctrl-C or a graceful signal): no more restarts
@@ -81,6 +88,8 @@ class Pool:
                    "--parent", str(os.getpid()), *self.options.filter_args)
         if self.options.linger:
             command.append("--linger")
+        if self.options.pack != 1:
+            command += ["--pack", str(self.options.pack)]
         if slot.cpu is not None:
             command += ["--cpu", str(slot.cpu)]
         if slot.max_jobs is not None:
@@ -95,7 +104,8 @@ class Pool:
         self.logs.mkdir(parents=True, exist_ok=True)
         log = open(self.logs / f"{slot.name.replace(':', '_')}.log", "ab")
         slot.process = subprocess.Popen(self._command(slot), stdout=log, stderr=subprocess.STDOUT,
-                                        stdin=subprocess.DEVNULL, start_new_session=True)
+                                        stdin=subprocess.DEVNULL, start_new_session=True,
+                                        env={**os.environ, **slot.placement.environment()})
         log.close()
 
     def _reap(self) -> None:
@@ -133,6 +143,14 @@ class Pool:
                     if slot.finished and (slot.max_jobs is None or slot.jobs_started < slot.max_jobs):
                         slot.finished = False
                         self._start(slot)
+
+    def placement_text(self) -> str:
+        """Where the workers run, for `ablate run`'s first line: '' on the CPU."""
+        if not self.gpus:
+            return ""
+        per_gpu = {gpu: sum(slot.placement.gpu == gpu for slot in self.slots) for gpu in self.gpus}
+        shown = ", ".join(f"GPU {gpu}: {count}" for gpu, count in per_gpu.items() if count)
+        return f" placed on {len(self.gpus)} GPU{'s' if len(self.gpus) > 1 else ''} ({shown})"
 
     def alive(self) -> list[Slot]:
         return [s for s in self.slots if s.process is not None]

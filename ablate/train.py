@@ -94,6 +94,21 @@ class Trainer:
         return value
 
     def prepare(self, config: Mapping[str, Any]) -> _Prepared:
+        dataset, data, agent, stats = self.prepare_data(config)
+        n_envs = min(int(config["train"]["eval_episodes"]), 25)
+        env_key = (dataset.env_id, n_envs)
+        if env_key not in self._evaluators:
+            self._evaluators[env_key] = Evaluator(dataset.env_id, n_envs=n_envs)
+        if id(agent) not in self._acts:
+            self._acts[id(agent)] = lambda state, obs, key, agent=agent: agent.act(state, obs, key, True)
+        act = self._acts[id(agent)]
+        if stats is not None:  # obs_norm: the env's observations get the training data's standardisation
+            act = functools.partial(_standardised, act, *stats)
+        return _Prepared(dataset, data, agent, self._evaluators[env_key], act)
+
+    def prepare_data(self, config: Mapping[str, Any]):
+        """(dataset after its data-side choices, its device data, the agent, the observation statistics the
+        policy's inputs are standardised by or None), cached: what training needs besides an evaluator."""
         name = config["dataset"]
         full = self._cached(self._datasets, name, lambda: load_dataset(name))
         data_side = data_choices(config)
@@ -109,16 +124,7 @@ class Trainer:
 
         dataset, data, stats = self._cached(self._device, (name, fraction, top, reward_norm, obs_norm, agent.episodic),
                                             build_data)
-        n_envs = min(int(config["train"]["eval_episodes"]), 25)
-        env_key = (dataset.env_id, n_envs)
-        if env_key not in self._evaluators:
-            self._evaluators[env_key] = Evaluator(dataset.env_id, n_envs=n_envs)
-        if id(agent) not in self._acts:
-            self._acts[id(agent)] = lambda state, obs, key, agent=agent: agent.act(state, obs, key, True)
-        act = self._acts[id(agent)]
-        if stats is not None:  # obs_norm: the env's observations get the training data's standardisation
-            act = functools.partial(_standardised, act, *stats)
-        return _Prepared(dataset, data, agent, self._evaluators[env_key], act)
+        return dataset, data, agent, stats
 
     # ------------------------------------------------------------------ running
     def run(self, job, store, worker: str, checkpoints: CheckpointDir, stop: threading.Event,
@@ -128,15 +134,7 @@ class Trainer:
         config, settings = with_defaults(job.config), Settings.of(job.config)
         ready = self.prepare(config)
         agent = ready.agent
-        init_key, train_key = jax.random.split(jax.random.PRNGKey(int(job.seed)))
-        state = agent.init(init_key, hyperparameters(config, settings.steps))
-        recorded = {c.step for c in store.checkpoints(job.id)}
-        # the newest readable checkpoint (the final one when the worker died before saying the job was done)
-        resumed = checkpoints.resume(state, recorded, settings.steps)
-        state, step = resumed.state, resumed.step
-        for why in resumed.set_aside:
-            self.log(f"job {job.id}: checkpoint set aside, unreadable: {why}")
-        store.remove_checkpoints(job.id, checkpoints.missing(recorded, settings.steps))  # rows match folders
+        state, step, train_key = start(job, agent, config, settings, store, checkpoints, self.log)
         rate = 0.0
         progress(step, rate)
         timing = {"job": job.id, "start_step": step, "prepare": time.perf_counter() - entered, "chunks": [],
@@ -151,9 +149,7 @@ class Trainer:
             state, metrics = agent.train_chunk(state, ready.data, jax.random.fold_in(train_key, step), n)
             jax.block_until_ready(state)
             if not (_finite(metrics) and _finite(state)):
-                bad = sorted(k for k, v in metrics.items() if not np.all(np.isfinite(np.asarray(v))))
-                return Result("diverged", step + n, f"non-finite {'metrics ' + ', '.join(bad) if bad else 'parameters'} "
-                                                    f"in steps {step}-{step + n}")
+                return Result("diverged", step + n, divergence(metrics, step, n))
             timing["chunks"].append(time.perf_counter() - started)
             rate = n / timing["chunks"][-1]
             step += n
@@ -161,23 +157,49 @@ class Trainer:
             started = time.perf_counter()
             returns = ready.evaluator.evaluate(functools.partial(ready.act, state), settings.eval_episodes,
                                                eval_seed(job.seed, step))
-            normalized = _normalized_mean(ready.dataset, returns)
-            store.write_eval(job.id, step, time.time(), [float(r) for r in returns], normalized)
+            store.write_eval(job.id, step, time.time(), [float(r) for r in returns],
+                             normalized_mean(ready.dataset, returns))
             timing["evals"].append(time.perf_counter() - started)
             started = time.perf_counter()
-            final = step >= settings.steps
-            try:
-                path = checkpoints.save(state, step, final=final)
-            except Exception as error:
-                if is_disk_full(error):
-                    raise
-                raise CheckpointWriteError(f"checkpoint of step {step} not written: {type(error).__name__}: "
-                                           f"{error}") from error
-            store.add_checkpoint(job.id, step, str(path))
-            store.remove_checkpoints(job.id, checkpoints.prune(keep=None if final else step))
+            checkpoint(job, state, step, step >= settings.steps, store, checkpoints)
             timing["checkpoints"].append(time.perf_counter() - started)
             progress(step, rate)
         return Result("done", step)
+
+
+def start(job, agent, config: Mapping[str, Any], settings: Settings, store, checkpoints: CheckpointDir,
+          log: Callable[[str], None]) -> tuple[Any, int, jax.Array]:
+    """(state, step, train key) a job trains on from: its fresh state from its seed, or the newest readable
+    checkpoint recorded in the store (the final one when the worker died before saying the job was done);
+    unreadable ones are set aside and logged, and the store forgets checkpoints whose folder is gone."""
+    init_key, train_key = jax.random.split(jax.random.PRNGKey(int(job.seed)))
+    state = agent.init(init_key, hyperparameters(config, settings.steps))
+    recorded = {c.step for c in store.checkpoints(job.id)}
+    resumed = checkpoints.resume(state, recorded, settings.steps)
+    for why in resumed.set_aside:
+        log(f"job {job.id}: checkpoint set aside, unreadable: {why}")
+    store.remove_checkpoints(job.id, checkpoints.missing(recorded, settings.steps))  # rows match folders
+    return resumed.state, resumed.step, train_key
+
+
+def checkpoint(job, state, step: int, final: bool, store, checkpoints: CheckpointDir) -> None:
+    """Save the state after `step` steps, record it, and prune (and forget) the older ones. A full disk
+    raises as it is; any other failure to write is a CheckpointWriteError."""
+    try:
+        path = checkpoints.save(state, step, final=final)
+    except Exception as error:
+        if is_disk_full(error):
+            raise
+        raise CheckpointWriteError(f"checkpoint of step {step} not written: {type(error).__name__}: "
+                                   f"{error}") from error
+    store.add_checkpoint(job.id, step, str(path))
+    store.remove_checkpoints(job.id, checkpoints.prune(keep=None if final else step))
+
+
+def divergence(metrics: Mapping[str, Any], step: int, n: int) -> str:
+    """The error a diverged job records: the non-finite metrics of the chunk from `step`, else parameters."""
+    bad = sorted(k for k, v in metrics.items() if not np.all(np.isfinite(np.asarray(v))))
+    return f"non-finite {'metrics ' + ', '.join(bad) if bad else 'parameters'} in steps {step}-{step + n}"
 
 
 def normalises_rewards(reward_norm: bool | str, env_id: str | None) -> bool:
@@ -196,7 +218,7 @@ class CheckpointWriteError(Exception):
     job is retried, since nothing in its configuration is wrong."""
 
 
-def _normalized_mean(dataset, returns) -> float | None:
+def normalized_mean(dataset, returns) -> float | None:
     if dataset.ref_min_return is None or dataset.ref_max_return is None:
         return None
     return float(np.mean(dataset.normalized_score(returns)))

@@ -33,6 +33,9 @@ read back is set aside and the job resumes from an older one or from scratch (ab
 When started by `ablate run` (--parent), a watch thread notices the pool's death within a second, gives the
 job back and exits, wherever the worker is.
 
+Packs (`--pack K|auto`, ablate.pack): K jobs claimed together and trained as one program, each settled on
+its own with every guarantee above; `auto` is 1 on a CPU, where this loop runs unchanged.
+
 Exit codes: 0 nothing left to do (or --max-jobs reached), 75 recycled itself after --recycle-after jobs
 (start a fresh one), 74 the disk is full, 129 its pool is gone, 130 interrupted.
 """
@@ -96,6 +99,7 @@ class WorkerOptions:
     recycle_after: int | None = 50  # exit with EXIT_RECYCLE after this many jobs (jit caches stay bounded)
     parent_pid: int | None = None  # stop gracefully when this process (ablate run) is gone
     linger: bool = False  # with nothing pending, stay while matching jobs run elsewhere (one lingerer at a time)
+    pack: int | str = 1  # jobs trained as one program (ablate.pack); 'auto': 1 on a CPU, probed on a GPU
 
 
 class _Heartbeat(threading.Thread):
@@ -188,6 +192,7 @@ class Worker:
         self._stopped_by_signal = False
         self._linger_lock, self._lingering = ExitStack(), False
         self.trainer = None
+        self.device: str | None = None  # where this worker trains, stored with each job it claims
 
     def _on_interrupt(self, _signum, _frame) -> None:
         self._interrupts += 1
@@ -229,7 +234,7 @@ class Worker:
 
         busy -= {name for name in busy if ondemand.missing({"dataset": name}) is None}
         claim = functools.partial(self.store.claim, self.name, self.options.lease_seconds, self.filter,
-                                  code_version=__version__)
+                                  code_version=__version__, device=self.device)
         job = claim(skip_datasets=sorted(busy))
         if job is None and busy:
             return claim(), True
@@ -299,6 +304,12 @@ class Worker:
         if self.options.parent_pid is not None:
             _ParentWatch(self.options.parent_pid, lambda: self.store.release_worker(self.name)).start()
         trainer = self.trainer = Trainer(log=lambda line: print(f"{self.name}: {line}", flush=True))
+        if self.options.pack != 1:
+            from ablate.pack.serve import PackServer, resolve_size
+
+            size = resolve_size(self.options.pack, trainer.log)
+            if size != 1:
+                return PackServer(self, size).serve()
         busy: set[str] = set()  # datasets another process is making: their jobs wait until nothing else is left
         while not self.stop.is_set():
             if self.options.max_jobs is not None and self.jobs_run >= self.options.max_jobs:
@@ -373,12 +384,14 @@ def serve(db_url: str, name: str | None = None, cpu: int | None = None, filter=N
 
     # Evaluation calls a small policy between env steps: asynchronous dispatch only adds latency there.
     jax.config.update("jax_cpu_enable_async_dispatch", False)
+    from ablate.devices import device_note, jax_device
     from db import open_store
 
     store = open_store(db_url)
     worker = Worker(store, name or default_name(), checkpoint_root(db_url), filter, options)
-    print(f"{worker.name}: pid {os.getpid()}, cpu {'any' if cpu is None else cpu}, "
-          f"memory allocator {runtime.loaded()}", flush=True)
+    worker.device = jax_device()
+    print(f"{worker.name}: pid {os.getpid()}, cpu {'any' if cpu is None else cpu}, device {worker.device}"
+          f"{device_note(worker.device)}, memory allocator {runtime.loaded()}, pack {worker.options.pack}", flush=True)
     worker.install_signal_handlers()
     try:
         return worker.serve()

@@ -91,9 +91,10 @@ def sweep_progress(connection: Connection, sweep: str | None) -> list[SweepProgr
             entry["left"] += int(left or 0)
     failures = _first_failures(connection, list(planned))
     activities = _activities(connection, list(planned))
+    devices = _devices(connection, list(planned))
     return [
         SweepProgress(name, table[key]["counts"], table[key]["speed"], table[key]["left"], failures.get(key),
-                      tuple(activities.get(key, ())))
+                      tuple(activities.get(key, ())), tuple(devices.get(key, ())))
         for key, name in planned.items()
     ]
 
@@ -128,4 +129,23 @@ def _activities(connection: Connection, sweep_ids: list[int]) -> dict[int, list[
         text = f"{worker}: {activity}"
         if text not in found.setdefault(key, []):
             found[key].append(text)
+    return found
+
+
+def _devices(connection: Connection, sweep_ids: list[int]) -> dict[int, list[str]]:
+    """Per sweep, where its running jobs train: 'gpu 0: NVIDIA H100: 32 jobs on 2 workers (packs of up to 16)'
+    per device its workers named (jobs claimed by older workers, which name none, are left out)."""
+    query = (
+        select(sweep_jobs.c.sweep_id, jobs.c.device, func.count(jobs.c.id.distinct()),
+               func.count(jobs.c.worker.distinct()), func.max(jobs.c.pack_size))
+        .select_from(sweep_jobs.join(jobs, jobs.c.id == sweep_jobs.c.job_id))
+        .where(sweep_jobs.c.sweep_id.in_(sweep_ids), jobs.c.status == "running", jobs.c.device.is_not(None))
+        .group_by(sweep_jobs.c.sweep_id, jobs.c.device)
+        .order_by(sweep_jobs.c.sweep_id, jobs.c.device)
+    )
+    found: dict[int, list[str]] = {}
+    for key, device, n_jobs, n_workers, pack in connection.execute(query):
+        packs = f" (packs of up to {pack})" if pack and pack > 1 else ""
+        found.setdefault(key, []).append(f"{device}: {n_jobs} job{'s' * (n_jobs != 1)} on {n_workers} "
+                                         f"worker{'s' * (n_workers != 1)}{packs}")
     return found

@@ -116,6 +116,7 @@ class SweepProgress:
     remaining_steps: int  # total_steps - steps_done over its pending and running jobs
     first_failure: Failure | None = None  # the earliest job of the sweep that ended failed or diverged
     activities: tuple[str, ...] = ()  # what its running jobs' workers do before training, one each
+    devices: tuple[str, ...] = ()  # where its running jobs train: one line per device, with jobs and workers
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,8 @@ from ablate.cli._filters import DB_OPTION, FILTER_OPTION, SWEEP_OPTION, parse_fi
 from ablate.errors import UserError
 
 ORDER = 20
+PACK_HELP = ("Jobs each worker trains as one program: K (1: one at a time), or auto (1 on a CPU, where packing "
+             "does not pay; on a GPU the largest K that fits and still raises steps/s, probed per program).")
 
 
 def register(app: typer.Typer) -> None:
@@ -26,10 +28,14 @@ def run(
     lease: float = typer.Option(120.0, "--lease", help="Seconds a job's lease lasts without a heartbeat."),
     recycle_after: int = typer.Option(50, "--recycle-after", help="Each worker restarts after this many jobs."),
     plain: bool = typer.Option(False, "--plain", help="Plain progress lines even on a terminal."),
+    pack: str = typer.Option("1", "--pack", help=PACK_HELP),
 ) -> None:
     """Train the planned jobs on a local worker pool, with live progress.
 
     Example: ablate run --workers 2 --sweep demo
+
+    On a machine with GPUs the workers are placed round-robin on them (CUDA_VISIBLE_DEVICES), those that
+    share one with an equal share of its memory; with --pack each trains several jobs as one program.
 
     Ctrl-C once: every worker finishes its chunk, checkpoints and gives its job back; twice: stop now.
     A job whose worker died is requeued at once and resumes from its last checkpoint. A missing dataset
@@ -48,6 +54,7 @@ def run(
     if workers < 1:
         raise UserError(f"--workers must be at least 1, not {workers}")
     check_worker_options(max_jobs=max_jobs, lease=lease, recycle_after=recycle_after, recycle_zero=False)
+    pack_size = parse_pack(pack)
     url = db_url(db)
     job_filter = parse_filters(sweep, filters)
     with open_store(url) as store:
@@ -58,10 +65,11 @@ def run(
             return
         asked = [job.id for job in store.jobs(replace(job_filter, status="pending"))]
         options = PoolOptions(workers=workers, max_jobs=max_jobs, filter_args=passthrough(sweep, filters),
-                              lease_seconds=lease, recycle_after=recycle_after)
+                              lease_seconds=lease, recycle_after=recycle_after, pack=pack_size)
         pool = Pool(url, store, options, job_filter, sweep)
         live = sys.stdout.isatty() and not plain
-        typer.echo(f"running {pending} pending jobs on {workers} workers (logs in {pool.logs})")
+        typer.echo(f"running {pending} pending jobs on {workers} workers{pool.placement_text()} "
+                   f"(logs in {pool.logs})")
         with (LiveDisplay() if live else PlainDisplay()) as display:
             code = pool.run(display)
             if not live:
@@ -95,6 +103,7 @@ def worker(
     lease: float = typer.Option(120.0, "--lease", help="Seconds a job's lease lasts without a heartbeat."),
     recycle_after: int = typer.Option(0, "--recycle-after", help="Exit with code 75 after this many jobs (0: never)."),
     parent: int | None = typer.Option(None, "--parent", hidden=True),
+    pack: str = typer.Option("1", "--pack", help=PACK_HELP),
 ) -> None:
     """Run one worker in the foreground: claim, train, write results, repeat.
 
@@ -107,11 +116,22 @@ def worker(
     job_filter = parse_filters(sweep, filters)
     options = WorkerOptions(lease_seconds=lease, heartbeat_seconds=heartbeat_period(lease),
                             wait=wait, max_jobs=max_jobs, recycle_after=recycle_after or None, parent_pid=parent,
-                            linger=linger)
+                            linger=linger, pack=parse_pack(pack))
     raise typer.Exit(serve(db_url(db), name, cpu, job_filter, options))
 
 
 MIN_LEASE, MAX_LEASE = 2.0, 7 * 86400.0
+MAX_PACK = 1024
+
+
+def parse_pack(text: str) -> int | str:
+    """--pack's value: 'auto' or a whole number from 1 to MAX_PACK; else a UserError."""
+    value = text.strip().lower()
+    if value == "auto":
+        return value
+    if value.isdigit() and 1 <= int(value) <= MAX_PACK:
+        return int(value)
+    raise UserError(f"--pack {text!r}: a number of jobs from 1 to {MAX_PACK}, or auto")
 
 
 def check_worker_options(*, max_jobs: int | None, lease: float, recycle_after: int, recycle_zero: bool,

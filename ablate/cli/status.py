@@ -26,8 +26,8 @@ def status(
     sweep: str | None = SWEEP_OPTION,
     as_json: bool = typer.Option(False, "--json", help="One JSON object per sweep, one per line."),
 ) -> None:
-    """Jobs per status, throughput and ETA, per sweep; what workers do before training (making a dataset);
-    each sweep's first failure and the command that retries its failed jobs.
+    """Jobs per status, throughput and ETA, per sweep; the devices its running jobs train on; what workers do
+    before training (making a dataset); each sweep's first failure and the command that retries its failed jobs.
 
     Example: ablate status --sweep demo
     """
@@ -43,7 +43,7 @@ def status(
             typer.echo(json.dumps({
                 "sweep": row.sweep, "counts": row.counts, "jobs": sum(row.counts.values()),
                 "steps_per_sec": row.steps_per_sec, "remaining_steps": row.remaining_steps, "eta_seconds": eta,
-                "activities": list(row.activities),
+                "activities": list(row.activities), "devices": list(row.devices),
                 "first_failure": None if failure is None else {
                     "job": failure.job_id, "status": failure.status, "variant": failure.variant,
                     "dataset": failure.dataset, "seed": failure.seed, "error": failure.error},
@@ -58,6 +58,8 @@ def status(
     if legend:
         console.print(legend, markup=False)
     for row in rows:
+        for device in row.devices:
+            console.print(f"{row.sweep}: on {device}", markup=False, soft_wrap=True)
         for activity in row.activities:
             console.print(f"{row.sweep}: {activity}", markup=False, soft_wrap=True)
         failure = row.first_failure

@@ -12,7 +12,6 @@ import io
 import os
 import shlex
 import shutil
-import subprocess
 import sys
 import time
 from collections.abc import Iterator
@@ -148,17 +147,11 @@ def _local_parameters(request: SubmitRequest, shape: TaskShape) -> dict:
 
 def _local_gpus(shape: TaskShape) -> list[str]:
     """This machine's GPUs (CUDA_VISIBLE_DEVICES, else nvidia-smi's list), enough for every local task."""
+    from ablate.devices import visible_gpus
+
     if not shape.gpus_per_task:
         return []
-    visible = os.environ.get("CUDA_VISIBLE_DEVICES")
-    if visible is not None:
-        gpus = [g for g in visible.split(",") if g.strip()]
-    else:
-        try:
-            listing = subprocess.run(["nvidia-smi", "-L"], capture_output=True, text=True, timeout=30).stdout
-        except (OSError, subprocess.TimeoutExpired):
-            listing = ""
-        gpus = [str(i) for i, line in enumerate(listing.splitlines()) if line.startswith("GPU ")]
+    gpus = visible_gpus()
     needed = shape.tasks * shape.gpus_per_task
     if len(gpus) < needed:
         raise UserError(f"--gpus-per-worker: {needed} GPU(s) needed for {shape.workers} local workers, "

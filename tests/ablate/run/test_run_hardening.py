@@ -6,10 +6,8 @@ from __future__ import annotations
 import os
 import shutil
 import signal
-import subprocess
 
 import numpy as np
-import pytest
 
 from ablate.worker import checkpoint_root
 from db import open_store
@@ -23,28 +21,6 @@ from tests.ablate.run.helpers import (
     wait_until,
     write_sweep,
 )
-
-
-@pytest.fixture
-def full_checkpoint_disk(home):
-    """$ABLATE_HOME/checkpoints on a 1 MiB tmpfs, already full; the rest of the home on the normal disk."""
-    mount = home / "checkpoints"
-    mount.mkdir(parents=True)
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mount)], capture_output=True,
-                          text=True)
-    if done.returncode != 0:
-        pytest.fail(f"cannot mount a tmpfs for the full-disk test: {done.stderr.strip()}")
-    try:
-        with open(mount / "filler", "wb") as handle:
-            try:
-                while True:
-                    handle.write(b"\0" * 65536)
-                    handle.flush()
-            except OSError:
-                pass
-        yield mount
-    finally:
-        subprocess.run(["umount", "-l", str(mount)], check=False)
 
 
 def test_a_full_disk_gives_the_job_back_and_stops_the_pool_saying_why(tmp_path, full_checkpoint_disk,

@@ -1,0 +1,50 @@
+"""Which jobs may share a pack: those whose key is equal. Plain Python, no JAX, no files opened.
+
+The key is what picks the compiled program and the loop around it: the algorithm and its static choices
+(agents.choices.split), the evaluation env, which fixes the observation and action sizes (a dataset name
+says its env: dmc:/gym: made data and rlu:...#task by their task, d4rl: by its file name; a Minari dataset
+or RL Unplugged shards without a task only by their own name), and the run's steps, evaluation period and
+episodes. Seeds, numeric choices, data-side choices and the dataset itself may differ within a pack.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable, Mapping
+from typing import Any
+
+from ablate.data.d4rl import env_from_filename
+from ablate.data.names import parse
+from ablate.envs.tasks import GYM_ENVS
+from ablate.errors import UserError
+from agents.choices import ChoiceError, split, with_defaults
+
+
+def evaluation_env(dataset: str) -> str | None:
+    """The env a dataset's jobs are evaluated on, from its name alone; None when the name does not say."""
+    name = parse(dataset)
+    if name.scheme == "dmc":
+        return f"dmc:{name.target}"
+    if name.scheme == "gym":
+        return f"gym:{GYM_ENVS[name.target]}"
+    if name.scheme == "d4rl":
+        return env_from_filename(name.target)
+    if name.scheme == "rlu" and name.task:
+        return f"dmc:{name.task}"
+    return None
+
+
+def pack_key(config: Mapping[str, Any]) -> Hashable | None:
+    """The key of a stored job configuration; None for one that trains alone (its steps are not a multiple
+    of its evaluation period, so its last chunk is shorter: no planned job has that, an edited one may; or
+    a configuration this version cannot read, which the training loop then reports as it would alone)."""
+    try:
+        config = with_defaults(config)
+        static, _ = split(config)
+        train = config["train"]
+        steps, every, episodes = int(train["steps"]), int(train["eval_every"]), int(train["eval_episodes"])
+        env = evaluation_env(config["dataset"])
+    except (KeyError, TypeError, ValueError, UserError, ChoiceError):
+        return None
+    if every <= 0 or steps % every:
+        return None
+    return static, env or ("dataset", config["dataset"]), steps, every, episodes
