@@ -22,7 +22,8 @@ from pathlib import Path
 
 from ablate import settings
 from ablate.devices import Placement, placements, visible_gpus
-from ablate.worker import EXIT_DISK_FULL, EXIT_IDLE, EXIT_RECYCLE, GRACEFUL_SIGNALS
+from ablate.exits import EXIT_DISK_FULL, EXIT_IDLE, EXIT_RECYCLE
+from ablate.worker import GRACEFUL_SIGNALS
 
 
 @dataclass

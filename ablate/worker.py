@@ -57,12 +57,8 @@ from pathlib import Path
 
 from ablate import __version__, runtime, settings
 from ablate.errors import is_user_error, one_line
+from ablate.exits import EXIT_DISK_FULL, EXIT_IDLE, EXIT_INTERRUPTED, EXIT_ORPHANED, EXIT_RECYCLE
 
-EXIT_IDLE = 0
-EXIT_RECYCLE = 75
-EXIT_DISK_FULL = 74
-EXIT_INTERRUPTED = 130
-EXIT_ORPHANED = 129  # the pool that started it died
 # Stop gracefully, however many arrive: Slurm's preemption/cancel (TERM) and time-limit warnings (--signal)
 GRACEFUL_SIGNALS = (signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2)
 

@@ -29,6 +29,8 @@ def plan(
 
     Example: ablate plan sweeps/crr.yaml --dry-run
     """
+    from ablate.devices import visible_gpus
+    from ablate.pack.probe import read_cache
     from ablate.plan import build_plan
     from ablate.plan.store import commit, measured_speeds, preview
     from ablate.plan.summary import render, summarize
@@ -40,14 +42,14 @@ def plan(
     console = Console(width=None if sys.stdout.isatty() or os.environ.get("COLUMNS") else 120)
     if dry_run:
         known, speeds = preview(built, url)
-        render(summarize(built, known, speeds), console)
+        render(summarize(built, known, speeds, gpus=visible_gpus(), probes=read_cache()), console)
         console.print(f"dry run: nothing was written to {url}")
         return
     with open_store(url) as store:
         speeds = measured_speeds(store)
         result = commit(built, store)
     known = {job.config_hash for job in built.jobs} - set(result.new_hashes)
-    render(summarize(built, known, speeds), console)
+    render(summarize(built, known, speeds, gpus=visible_gpus(), probes=read_cache()), console)
     console.print(f"planned sweep {built.sweep.name!r} into {url}: {len(result.new_job_ids)} new jobs, "
                   f"{len(result.existing_job_ids)} already there")
     console.print(f"next: ablate run --workers 2{'' if db is None else f' --db {url}'}")

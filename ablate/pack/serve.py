@@ -16,8 +16,8 @@ import threading
 from collections.abc import Callable
 
 from ablate import __version__
+from ablate.exits import EXIT_DISK_FULL, EXIT_IDLE, EXIT_INTERRUPTED, EXIT_RECYCLE
 from ablate.pack.key import pack_key
-from ablate.worker import EXIT_DISK_FULL, EXIT_IDLE, EXIT_INTERRUPTED, EXIT_RECYCLE, Worker
 
 
 class PackHeartbeat(threading.Thread):
@@ -62,9 +62,10 @@ class PackHeartbeat(threading.Thread):
 
 
 class PackServer:
-    """Serves packs of up to `size` jobs (an int > 1, or 'auto' on an accelerator) for `worker`."""
+    """Serves packs of up to `size` jobs (an int > 1, or 'auto' on an accelerator) for `worker`, an
+    ablate.worker.Worker whose store, options, stop event and per-job steps it shares."""
 
-    def __init__(self, worker: Worker, size: int | str):
+    def __init__(self, worker, size: int | str):
         from ablate.pack.trainer import PackTrainer
 
         self.worker, self.size = worker, size

@@ -41,14 +41,15 @@ def preview(plan: Plan, url: str) -> tuple[set[str], SpeedModel]:
 
 def measured_speeds(store: Store) -> SpeedModel:
     """A speed model from the finished jobs: total steps over wall time for a job that ran in one go
-    (evaluation included), else the rate its worker last reported."""
+    (evaluation included), else the rate its worker last reported; a job trained in a pack of K counts K
+    times that, its worker's throughput."""
     query = select(jobs.c.config, jobs.c.total_steps, jobs.c.attempts, jobs.c.started_at, jobs.c.finished_at,
-                   jobs.c.steps_per_sec).where(jobs.c.status == "done")
+                   jobs.c.steps_per_sec, jobs.c.pack_size).where(jobs.c.status == "done")
     finished = []
     with store.engine.connect() as connection:
-        for config, total, attempts, started, ended, reported in connection.execute(query):
+        for config, total, attempts, started, ended, reported, pack in connection.execute(query):
             config = json.loads(config) if isinstance(config, str) else config
             seconds = (ended - started).total_seconds() if started and ended else 0.0
             rate = total / seconds if attempts == 1 and seconds > 0 else reported
-            finished.append((config, rate))
+            finished.append((config, rate * (pack or 1) if rate else rate))
     return SpeedModel(finished)

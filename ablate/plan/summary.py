@@ -6,8 +6,9 @@ structure finished, else scaled from finished jobs of the algorithm or from the 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from rich import box
 from rich.console import Console
@@ -16,6 +17,7 @@ from rich.table import Table
 from ablate.data import dataset_available
 from ablate.data.names import parse as parse_dataset
 from ablate.plan.expand import Plan
+from ablate.plan.packing import PackedEstimate, estimate
 from ablate.plan.speed import DEFAULT_STEPS_PER_SEC, Speed, SpeedModel
 from ablate.plan.variant import Variant
 from agents.choices import CHOICES, format_number
@@ -45,6 +47,7 @@ class Summary:
     notes: tuple[str, ...]
     unavailable: tuple[str, ...] = ()  # datasets not on this machine yet (made ones are made on first use)
     make: dict | None = None  # the sweep's recipe for the datasets it makes (its `make:` settings)
+    packed: tuple[str, ...] = ()  # on a machine with GPUs: the estimate with --pack auto (ablate.plan.packing)
 
     @property
     def jobs(self) -> int:
@@ -68,7 +71,10 @@ class Summary:
 
 
 def summarize(plan: Plan, known: set[str], speeds: SpeedModel, workers: int | None = None,
-              available: Callable[[str], bool] = dataset_available) -> Summary:
+              available: Callable[[str], bool] = dataset_available, gpus: Sequence[str] = (),
+              probes: Mapping[str, Any] | None = None) -> Summary:
+    """The table's rows and totals; `gpus` (this machine's) and `probes` (the pack probes' results) add the
+    estimate with packing."""
     counts = {variant.label: [0, 0, 0, 0] for variant in plan.variants}  # jobs, new, new steps, all steps
     for job in plan.jobs:
         count = counts[job.variant]
@@ -83,10 +89,26 @@ def summarize(plan: Plan, known: set[str], speeds: SpeedModel, workers: int | No
         speed = speeds.speed(variant.choices)
         rows.append(Row(variant.label, describe(variant), jobs, new, steps, steps / speed.steps_per_sec,
                         all_steps, speed))
+    packed = packed_lines(estimate(rows, {variant.label: variant.choices for variant in plan.variants}, probes or {}),
+                          gpus) if gpus else []
     return Summary(plan.sweep.name, tuple(rows), len(plan.variants), len(plan.datasets), len(plan.seeds),
                    plan.datasets, workers or os.cpu_count() or 1, plan.notes,
                    tuple(name for name in plan.datasets if not available(name)),
-                   None if plan.sweep.make is None else plan.sweep.make.model_dump())
+                   None if plan.sweep.make is None else plan.sweep.make.model_dump(), tuple(packed))
+
+
+def packed_lines(packed: PackedEstimate, gpus: Sequence[str]) -> list[str]:
+    """What the plan adds on a machine with GPUs: the new jobs' time with --pack auto on all of them."""
+    lines = []
+    if packed.probed:
+        packs = ", ".join(f"packs of {size} on {device}" for device, size in packed.packs)
+        lines.append(f"with --pack auto on the {count_text(len(gpus), 'GPU')} here: about "
+                     f"{duration(packed.seconds / len(gpus))} for the new jobs of {count_text(packed.probed, 'variant')} "
+                     f"({packs}, at the rates the pack probe measured)")
+    if packed.missing:
+        shown = ", ".join(packed.missing[:5]) + (f" and {len(packed.missing) - 5} more" if len(packed.missing) > 5 else "")
+        lines.append(f"packing not probed yet for {shown}: the first worker with --pack auto on a GPU measures it")
+    return lines
 
 
 def _rate(speed: Speed) -> str:
@@ -145,6 +167,8 @@ def render(summary: Summary, console: Console) -> None:
         console.print(f"estimate for the {summary.new} new jobs: {duration(summary.seconds)} of gradient steps on one "
                       f"core (the time column), about {duration(summary.seconds / summary.workers)} with "
                       f"{summary.workers} workers")
+    for line in summary.packed:
+        console.print(line)
     for line in unavailable_lines(summary.unavailable, summary.make):
         console.print(line)
     for note in summary.notes:

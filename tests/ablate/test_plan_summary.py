@@ -111,3 +111,20 @@ def test_the_sweeps_recipe_goes_into_the_make_commands():
     with_generator = unavailable_lines(("gym:hopper/medium",), {"size": None, "seed": 0, "generator": {"n_envs": 2}})
     assert "cannot give this sweep's make.generator settings" in with_generator[0]
     assert with_generator[1] == "  ablate data make gym:hopper --levels medium"
+
+
+def test_on_a_machine_with_gpus_the_plan_estimates_the_probed_variants_with_packing():
+    from agents.choices import split
+
+    plan = build_plan(SWEEP, "t.yaml")
+    iql = next(variant for variant in plan.variants if variant.label == "iql")
+    static = [[name, list(value) if isinstance(value, tuple) else value] for name, value in split(iql.choices)[0]]
+    probes = {"NVIDIA H100 80GB HBM3": {"abc": {"size": 16, "rates": {"1": 500.0, "16": 6000.0}, "static": static}}}
+    summary = summarize(plan, set(), SpeedModel(), workers=2, gpus=["0", "1"], probes=probes)  # 4 x 6000 steps at 6000/s
+    assert summary.packed[0] == ("with --pack auto on the 2 GPUs here: about 2 s for the new jobs of 1 variant "
+                                 "(packs of 16 on NVIDIA H100 80GB HBM3, at the rates the pack probe measured)")
+    assert summary.packed[1].startswith("packing not probed yet for crr_plus, crr_plus/ORT-0.01, iql/ORT-0.01:")
+    out = io.StringIO()
+    render(summary, Console(file=out, width=300))
+    assert "with --pack auto on the 2 GPUs here" in out.getvalue()
+    assert summarize(plan, set(), SpeedModel(), workers=2, gpus=[], probes=probes).packed == ()

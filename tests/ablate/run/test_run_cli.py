@@ -166,3 +166,20 @@ def test_the_live_and_plain_displays_show_a_worker_making_its_dataset(planned):
     assert " ".join(out.getvalue().split()).count("making dataset gym:hopper/medium: roll out medium 120/300") == 1
     assert "…" not in out.getvalue()
     assert "w0 bc · d4rl:" in lines.getvalue() and making in lines.getvalue()
+
+
+def test_status_says_which_device_each_sweeps_running_jobs_train_on(planned, capsys):
+    from tests.db.store_workers import pack_key
+
+    with open_store(planned) as store:
+        store.claim("w-cpu", 60, device="cpu")
+        store.claim_pack("w-gpu", 60, 4, lambda config: "same", device="gpu 1: NVIDIA H100")
+        store.claim_pack("w-gpu2", 60, 4, pack_key, device="gpu 1: NVIDIA H100")  # no key: alone
+    capsys.readouterr()
+    assert cli("status", "--db", planned) == 0
+    out = capsys.readouterr().out
+    assert "t: on cpu: 1 job on 1 worker\n" in out
+    assert "t: on gpu 1: NVIDIA H100: 5 jobs on 2 workers (packs of up to 4)\n" in out
+    assert cli("status", "--db", planned, "--json") == 0
+    [row] = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert row["devices"] == ["cpu: 1 job on 1 worker", "gpu 1: NVIDIA H100: 5 jobs on 2 workers (packs of up to 4)"]
