@@ -6,7 +6,7 @@ import typer
 
 ORDER = 80
 
-SUITES = ("store", "planner", "report", "eval", "agents", "workers", "gpu")
+SUITES = ("store", "planner", "report", "eval", "agents", "workers", "gpu", "pack")
 
 
 def register(app: typer.Typer) -> None:

@@ -1,5 +1,5 @@
 """The bench harness itself: goals, figures, repeated timing, the printed line, the JSON it saves, skipped
-suites, and the GPU suite's vmapped-jobs arithmetic (run here on the CPU at a tiny size)."""
+suites, and the pack suite's arithmetic (run here on the CPU at a tiny size)."""
 
 import json
 import sys
@@ -83,22 +83,21 @@ def test_run_suites_saves_every_figure_and_says_when_one_fell_short(monkeypatch,
     assert "skipped" not in capsys.readouterr().out
 
 
-def test_vmapped_rows_count_k_jobs_of_steps_each_against_one_job_alone():
+def test_packed_rows_count_k_members_of_steps_each_against_one_job_alone():
     from ablate.bench.agents import random_data
-    from ablate.bench.gpu import vmapped_rows
+    from ablate.bench.pack import packed_rows
 
-    rows = vmapped_rows("bc", random_data(512), ks=(1, 3), n_steps=8, repeats=1,
-                        overrides={"hidden_dims": [16], "batch_size": 32})
-    named = {name: (value, low, high) for name, value, _, _, low, high in rows}
-    assert set(named) == {f"vmap.bc.k{k}.{what}" for k in (1, 3) for what in ("aggregate_steps_per_s", "speedup")}
+    rows = packed_rows("bc", random_data(512), ks=(1, 3), n_steps=8, repeats=1, min_cpu_share=0.0,
+                       goals={3: ">= 8"}, overrides={"hidden_dims": [16], "batch_size": 32})
+    named = {name: (value, goal, low, high) for name, value, _, goal, low, high in rows}
+    assert set(named) == {"cpu.bc.alone_steps_per_s"} | {
+        f"cpu.bc.k{k}.{what}" for k in (1, 3) for what in ("aggregate_steps_per_s", "speedup")}
+    single_rate = named["cpu.bc.alone_steps_per_s"][0]
     for k in (1, 3):
-        rate, worst, best = named[f"vmap.bc.k{k}.aggregate_steps_per_s"]
+        rate, _, worst, best = named[f"cpu.bc.k{k}.aggregate_steps_per_s"]
         assert 0 < worst <= rate == best
-        single_rate = rate / named[f"vmap.bc.k{k}.speedup"][0]
-        assert single_rate > 0
-    # both speed-ups are over the same single-job rate
-    k1, k3 = (named[f"vmap.bc.k{k}.aggregate_steps_per_s"][0] / named[f"vmap.bc.k{k}.speedup"][0] for k in (1, 3))
-    assert k1 == pytest.approx(k3)
+        assert named[f"cpu.bc.k{k}.speedup"][0] == pytest.approx(rate / single_rate)  # over the same alone rate
+    assert named["cpu.bc.k3.speedup"][1] == ">= 8" and named["cpu.bc.k1.speedup"][1] == ""
 
 
 def test_the_gpu_suite_is_skipped_where_jax_sees_no_gpu():
