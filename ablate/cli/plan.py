@@ -32,7 +32,7 @@ def plan(
     from ablate.devices import visible_gpus
     from ablate.pack.probe import read_cache
     from ablate.plan import build_plan
-    from ablate.plan.store import commit, measured_speeds, preview
+    from ablate.plan.database import commit, measured_speeds, preview
     from ablate.plan.summary import render, summarize
     from ablate.settings import db_url
     from db import open_store
