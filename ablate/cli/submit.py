@@ -5,6 +5,7 @@ from __future__ import annotations
 import typer
 
 from ablate.cli._filters import DB_OPTION, FILTER_OPTION, SWEEP_OPTION, parse_filters
+from ablate.cli.run import PACK_HELP, parse_pack
 from ablate.errors import UserError
 
 ORDER = 25
@@ -39,6 +40,7 @@ def submit(
                                       help="shared: $ABLATE_HOME/jax-cache for every node; node: each node's local disk."),
     signal_delay: int = typer.Option(120, "--signal-delay",
                                      help="Seconds before the time limit at which Slurm warns the task (SIGUSR2)."),
+    pack: str = typer.Option("1", "--pack", help=PACK_HELP),
 ) -> None:
     """Start workers on a cluster: one Slurm job array whose tasks each run a worker until no job they may
     take is pending or running; the database must be PostgreSQL and $ABLATE_HOME on storage every node sees.
@@ -69,7 +71,7 @@ def submit(
         cluster="slurm" if slurm else "local", workers=workers, db_url=url, sweep=sweep,
         filters=tuple(filters or ()), partition=partition, time=time_limit, cpus_per_worker=cpus_per_worker,
         gpus_per_worker=gpus_per_worker, mem=mem, account=account, qos=qos, lease_seconds=lease,
-        compile_cache=compile_cache, signal_delay_s=signal_delay)
+        compile_cache=compile_cache, signal_delay_s=signal_delay, pack=parse_pack(pack))
     plan = cluster.plan(request, dry_run=dry_run)
     for note in plan.notes:
         typer.echo(note, err=True)

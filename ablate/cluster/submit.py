@@ -45,6 +45,7 @@ class SubmitRequest:
     lease_seconds: float = 120.0
     compile_cache: str = "shared"
     signal_delay_s: int = DEFAULT_SIGNAL_DELAY_S
+    pack: int | str = 1  # `ablate worker --pack`: jobs each worker trains as one program
 
 
 @dataclass(frozen=True)
@@ -114,7 +115,7 @@ def plan(request: SubmitRequest, dry_run: bool) -> Plan:
                       lease_seconds=request.lease_seconds, environment=environment,
                       compile_cache=request.compile_cache, signal_delay_s=request.signal_delay_s,
                       log_dir=str(folder), local=request.cluster == "local", local_gpus=local_gpus,
-                      gpus_per_task=shape.gpus_per_task)
+                      gpus_per_task=shape.gpus_per_task, pack=request.pack)
     parameters = (_slurm_parameters(request, shape) if request.cluster == "slurm"
                   else _local_parameters(request, shape))
     return Plan(request, shape, home, folder, parameters, task, notes)
@@ -204,6 +205,11 @@ def dry_run_lines(plan: Plan) -> list[str]:
         lines.append(f"  local executor parameters: {plan.parameters}")
     lines.append(f"  worker environment: {' '.join(f'{k}={v}' for k, v in plan.task.environment.items())}"
                  + (", compile cache per node" if request.compile_cache == "node" else ""))
+    if request.pack == "auto":
+        lines.append("  each worker trains packs of jobs as one program (--pack auto: 1 on a CPU, on a GPU the size "
+                     "its probe finds)")
+    elif request.pack != 1:
+        lines.append(f"  each worker trains up to {request.pack} jobs as one program (--pack {request.pack})")
     lines.append(f"  files would go to {plan.folder}")
     return lines
 

@@ -45,6 +45,7 @@ class WorkerTask:
     local: bool  # submitit's local executor: cores and GPUs of this machine are split between the tasks
     local_gpus: list[str] = field(default_factory=list)  # GPU ids of this machine for each local task, in order
     gpus_per_task: int = 0
+    pack: int | str = 1  # jobs each worker trains as one program (`ablate worker --pack`)
     _pool: object = field(default=None, init=False, repr=False, compare=False)
 
     def __getstate__(self) -> dict:
@@ -92,7 +93,7 @@ class WorkerTask:
               f"{sorted(os.sched_getaffinity(0))}{' pinned' if pin else ''}", flush=True)
         with open_store(self.db_url) as store:
             options = PoolOptions(workers=self.workers, filter_args=passthrough(self.sweep, self.filters),
-                                  lease_seconds=self.lease_seconds, pin=pin, linger=True,
+                                  lease_seconds=self.lease_seconds, pin=pin, linger=True, pack=self.pack,
                                   log_dir=Path(self.log_dir) / "workers",
                                   name_prefix=f"{socket.gethostname()}:{task_id}:{os.getpid()}")
             pool = self._pool = Pool(self.db_url, store, options, job_filter, self.sweep)

@@ -51,6 +51,17 @@ def test_dry_run_of_whole_gpus_and_of_cpu_workers(tmp_path, monkeypatch, capsys)
     assert "JAX_PLATFORMS=cpu" in out
 
 
+def test_dry_run_says_each_worker_trains_packs(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("ABLATE_HOME", str(tmp_path))
+    code, out, _ = _run(capsys, "--slurm", "--workers", "2", "--gpus-per-worker", "1", "--pack", "auto",
+                        "--dry-run", "--db", PG)
+    assert code == 0 and "each worker trains packs of jobs as one program (--pack auto: 1 on a CPU" in out
+    code, out, _ = _run(capsys, "--slurm", "--workers", "2", "--pack", "8", "--dry-run", "--db", PG)
+    assert code == 0 and "each worker trains up to 8 jobs as one program (--pack 8)" in out
+    code, out, _ = _run(capsys, "--slurm", "--workers", "2", "--dry-run", "--db", PG)
+    assert code == 0 and "--pack" not in out
+
+
 @pytest.mark.parametrize(("args", "message"), [
     (["--workers", "0"], "--workers must be at least 1, not 0"),
     (["--db", "sqlite:///ablate.db"], "needs PostgreSQL"),
@@ -63,6 +74,7 @@ def test_dry_run_of_whole_gpus_and_of_cpu_workers(tmp_path, monkeypatch, capsys)
     (["--compile-cache", "everywhere"], "--compile-cache 'everywhere': one of shared, node"),
     (["--time", "2", "--signal-delay", "120"], "the warning must come before the time limit"),
     (["--lease", "0.5"], "--lease must be from 2 to 604800 seconds"),
+    (["--pack", "0"], "--pack '0': a number of jobs from 1 to"),
 ])
 def test_bad_flags_exit_2_with_one_line(tmp_path, monkeypatch, capsys, args, message):
     monkeypatch.setenv("ABLATE_HOME", str(tmp_path))

@@ -43,6 +43,24 @@ def test_submit_local_finishes_a_sweep_on_sqlite_each_job_once(
 
 
 @pytest.mark.slow
+def test_submit_local_with_pack_trains_the_jobs_of_a_task_as_one_pack(tmp_path, home, hopper_file):
+    url = f"sqlite:///{tmp_path / 'packed.db'}"
+    plan(write_sweep(tmp_path, hopper_file, seeds=2, steps=300), url)
+    pids, folder, _ = submit("--local", "1", "--pack", "2", "--db", url)
+    try:
+        try:
+            wait_until(lambda: all(job.status == "done" for job in jobs(url)), timeout=300, what="every job done")
+        except BaseException:
+            print(task_logs(folder))
+            raise
+        assert [(job.attempts, job.pack_size) for job in jobs(url)] == [(1, 2), (1, 2)]
+        assert all(eval_steps(url, job.id) == [100, 200, 300] for job in jobs(url))
+    finally:
+        for pid in pids.split(", "):
+            kill_tree(int(pid))
+
+
+@pytest.mark.slow
 def test_sigterm_to_a_local_job_gives_its_job_back_without_counting_the_attempt(tmp_path, home, hopper_file):
     url = f"sqlite:///{tmp_path / 'local.db'}"
     plan(write_sweep(tmp_path, hopper_file, steps=20_000), url)
