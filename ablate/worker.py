@@ -295,7 +295,7 @@ class Worker:
         from ablate.checkpoints import CheckpointDir
         from ablate.disk import is_disk_full
         from ablate.ondemand import Stopped
-        from ablate.train import CheckpointWriteError, Trainer
+        from ablate.trainer import CheckpointWriteError, Trainer
 
         if self.options.parent_pid is not None:
             _ParentWatch(self.options.parent_pid, lambda: self.store.release_worker(self.name)).start()

@@ -33,7 +33,7 @@ ALGOS = tuple(algo for algo in REGISTERED_ALGOS if importlib.util.find_spec(f"{_
 _CRITIC_ALGOS = frozenset(ALGOS) - {"bc"}
 _GAUSSIAN_POLICY_ALGOS = frozenset({"bc", "sac", "cql", "crr", "iql", "onestep"})
 _ACTOR_CRITIC_ALGOS = _CRITIC_ALGOS - {"muzero"}  # a policy network beside critics (policy_activation)
-_DATA_ALGOS = frozenset(ALGOS) - {"muzero"}  # trained by ablate.train on transitions (obs_norm)
+_DATA_ALGOS = frozenset(ALGOS) - {"muzero"}  # trained by ablate.trainer on transitions (obs_norm)
 _ALL = frozenset(ALGOS)
 # MuZero trains one model with one optimiser (at `lr`) and copies its target network every few steps:
 # it has no separate policy learning rate or schedule and no Polyak rate

@@ -152,7 +152,7 @@ class PackServer:
         from ablate.checkpoints import CheckpointDir
         from ablate.disk import is_disk_full
         from ablate.ondemand import Stopped
-        from ablate.train import CheckpointWriteError
+        from ablate.trainer import CheckpointWriteError
 
         worker = self.worker
         held = {job.id: job for job in jobs}  # members this worker still holds and must settle

@@ -1,6 +1,6 @@
 """A pack's training loop: K jobs that share one compiled program, trained and evaluated together.
 
-Each member is the job it stands for, as `ablate.train.Trainer` would run it alone: its state starts from its
+Each member is the job it stands for, as `ablate.trainer.Trainer` would run it alone: its state starts from its
 seed or resumes from its own newest checkpoint, chunk keys derive from its seed and its own step, it is
 evaluated after every chunk with its own evaluation seed, and its evaluation row is written before its
 checkpoint (the same folders, in the same format, as alone). So a member's results do not depend on its
@@ -33,7 +33,7 @@ import numpy as np
 from ablate.checkpoints import CheckpointDir
 from ablate.disk import is_disk_full
 from ablate.envs.lockstep import DEFAULT_N_ENVS, PackEvaluator
-from ablate.train import (
+from ablate.trainer import (
     Result,
     Settings,
     Trainer,

@@ -6,7 +6,7 @@ import jax
 
 from ablate.pack.probe import best_size, read_cache, size_for
 from ablate.pack.trainer import PackTrainer
-from ablate.train import Trainer
+from ablate.trainer import Trainer
 from tests.ablate.run.helpers import jobs, plan, write_sweep
 
 

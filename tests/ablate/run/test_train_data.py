@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ablate.plan.expand import job_config
-from ablate.train import Trainer, normalises_rewards
+from ablate.trainer import Trainer, normalises_rewards
 from agents import hyperparameters
 from agents.choices import resolve
 
