@@ -23,11 +23,14 @@ $(STAMP): pyproject.toml
 		echo "note: tcmalloc is not installed; CQL-sized updates train 5-15% faster with it (apt install libtcmalloc-minimal4)"
 	@touch $(STAMP)
 
+# Tests run in pytest-xdist processes, one per core (at most 4); the Slurm tests share one process (its cluster).
+PYTEST = $(BIN)/python -m pytest -q -p no:cacheprovider -n auto --maxprocesses=4 --dist loadgroup
+
 test: setup
-	$(BIN)/python -m pytest -q -m "not slow" -p no:cacheprovider
+	$(PYTEST) -m "not slow"
 
 test-all: setup
-	$(BIN)/python -m pytest -q -p no:cacheprovider
+	$(PYTEST)
 
 demo: setup
 	@$(BIN)/python -m ablate.demo

@@ -38,6 +38,13 @@ os.environ.setdefault("JAX_COMPILATION_CACHE_DIR",
                       str(Path(tempfile.gettempdir()) / f"ablate-tests-jax-cache-{os.getuid()}"))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
 
+# pytest-xdist's workers (`make test` runs two) inherit COLUMNS=80 and LINES=24 from execnet; a test of what a
+# command prints expects the environment of a plain run, where neither is set unless the user set it.
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    for name in ("COLUMNS", "LINES"):
+        if os.environ.get(name) == {"COLUMNS": "80", "LINES": "24"}[name]:
+            del os.environ[name]
+
 
 @dataclass(frozen=True)
 class PostgresServer:

@@ -8,6 +8,7 @@ import signal
 import time
 from datetime import timedelta
 
+import pytest
 import store_workers
 
 from db import JobSpec, open_store
@@ -28,6 +29,7 @@ def gather(results, count: int, timeout: float = 60):
     return [results.get(timeout=timeout) for _ in range(count)]
 
 
+@pytest.mark.slow
 def test_six_processes_open_a_new_database_together_then_claim_300_jobs_exactly_once_without_lock_errors(
     db_url,
 ):

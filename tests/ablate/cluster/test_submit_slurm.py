@@ -16,6 +16,8 @@ from tests.ablate.cluster.helpers import (
 )
 from tests.ablate.run.helpers import ablate, eval_steps, finish, jobs, plan, wait_until, write_sweep
 
+pytestmark = pytest.mark.xdist_group("slurm")  # one test process, so one cluster per session (make test's -n)
+
 JOB_TIMEOUT_S = 300  # generous: tasks start JAX, compile and train on a shared 2-core machine
 
 

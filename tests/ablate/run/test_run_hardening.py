@@ -8,6 +8,7 @@ import shutil
 import signal
 
 import numpy as np
+import pytest
 
 from ablate.worker import checkpoint_root
 from db import open_store
@@ -33,6 +34,7 @@ def test_a_full_disk_gives_the_job_back_and_stops_the_pool_saying_why(tmp_path, 
     assert [(job.status, job.attempts) for job in jobs(url)] == [("pending", 0)] * 3  # none failed, none counted
 
 
+@pytest.mark.slow
 def test_an_unreadable_checkpoint_is_set_aside_and_the_job_still_matches_an_uninterrupted_run(tmp_path, home,
                                                                                                hopper_file):
     sweep = write_sweep(tmp_path, hopper_file, steps=600, eval_every=100)
@@ -81,6 +83,7 @@ def test_a_worker_whose_pool_was_killed_gives_its_job_back_and_exits(tmp_path, h
     assert "the pool that started this worker is gone: job given back, exiting" in log
 
 
+@pytest.mark.slow
 def test_a_cancelled_job_stops_only_itself_and_the_worker_takes_the_next(tmp_path, home, hopper_file):
     url = f"sqlite:///{tmp_path / 'cancel.db'}"
     plan(write_sweep(tmp_path, hopper_file, seeds=2, steps=100_000, eval_every=100), url)

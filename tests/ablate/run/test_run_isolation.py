@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from db.engine import identity
 from tests.ablate.run.helpers import eval_steps, finish, jobs, plan, write_sweep
 
@@ -23,6 +25,7 @@ def test_the_database_identity_is_the_file_or_the_server_not_the_url_text(tmp_pa
     assert identity("postgresql://a@db.lab/ablate") != identity("postgresql://a@db.lab/other")
 
 
+@pytest.mark.slow
 def test_two_projects_with_the_same_relative_database_and_shadowing_folders_run_at_once(tmp_path, home,
                                                                                          hopper_file):
     """Each project folder plans into its own `sqlite:///ablate.db` (the same URL text, the same job ids and

@@ -53,6 +53,7 @@ def test_plan_then_run_on_a_fresh_home_makes_the_dataset_once_across_two_workers
     assert "making dataset gym:hopper/medium: roll out medium 300/300" in texts[makers[0]]
 
 
+@pytest.mark.slow
 def test_a_worker_takes_other_jobs_while_another_process_makes_its_dataset_then_waits_and_ctrl_c_gives_it_back(
         tmp_path, home, hopper_file):
     url = f"sqlite:///{tmp_path / 'w.db'}"

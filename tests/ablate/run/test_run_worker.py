@@ -40,6 +40,7 @@ def test_a_worker_trains_a_job_to_done_with_every_evaluation_and_one_final_check
     assert checkpoint.step == 300 and checkpoint.path.endswith("final")
 
 
+@pytest.mark.slow
 def test_sigkill_mid_job_resumes_from_the_checkpoint_and_matches_an_uninterrupted_run(tmp_path, home, hopper_file):
     sweep = write_sweep(tmp_path, hopper_file, steps=1000, eval_every=100)
     reference = f"sqlite:///{tmp_path / 'reference.db'}"
@@ -72,6 +73,7 @@ def test_sigkill_mid_job_resumes_from_the_checkpoint_and_matches_an_uninterrupte
     assert resumed == expected
 
 
+@pytest.mark.slow
 def test_ctrl_c_gives_the_running_job_back_and_a_rerun_resumes_it(tmp_path, home, hopper_file):
     url = f"sqlite:///{tmp_path / 'c.db'}"
     plan(write_sweep(tmp_path, hopper_file, steps=4000, eval_every=100), url)
@@ -107,6 +109,7 @@ def test_a_diverging_job_is_marked_diverged_and_the_others_finish(tmp_path, home
     assert baseline.status == "done"
 
 
+@pytest.mark.slow
 def test_two_pools_on_one_sqlite_file_finish_a_sweep_together_without_running_a_job_twice(tmp_path, home,
                                                                                             hopper_file):
     url = f"sqlite:///{tmp_path / 'shared.db'}"
@@ -127,6 +130,7 @@ def _children(pid: int) -> list[int]:
         return [int(child) for child in handle.read().split()]
 
 
+@pytest.mark.slow
 def test_the_pool_requeues_a_dead_workers_job_at_once_and_starts_a_replacement(tmp_path, home, hopper_file):
     url = f"sqlite:///{tmp_path / 'p.db'}"
     plan(write_sweep(tmp_path, hopper_file, steps=1500, eval_every=100), url)
@@ -142,6 +146,7 @@ def test_the_pool_requeues_a_dead_workers_job_at_once_and_starts_a_replacement(t
     assert eval_steps(url, job.id) == list(range(100, 1501, 100))
 
 
+@pytest.mark.slow
 def test_max_jobs_stops_the_pool_after_that_many_jobs_and_leaves_the_rest_pending(tmp_path, home, hopper_file):
     url = f"sqlite:///{tmp_path / 'm.db'}"
     plan(write_sweep(tmp_path, hopper_file, seeds=5, steps=100), url)
