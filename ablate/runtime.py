@@ -1,13 +1,11 @@
 """The memory allocator of the processes that train, chosen in one place before anything imports JAX.
 
 XLA's CPU runtime allocates the temporaries of each call of a compiled program as one block. A CQL update
-(its critics see 1 + 3 x 10 actions per state) needs 66-83 MB of them; glibc's malloc maps a block above
+(its critics see 1 + 3 x 10 actions per state) needs tens of MB of them; glibc's malloc maps a block above
 its 32 MB ceiling with mmap and unmaps it again on free (in most processes: it varies from run to run), so
-each update faulted in ~16,000 fresh pages (measured here: 16,260 minor faults per call of a twin-critic
-pass over 7,936 rows). tcmalloc keeps freed
-memory for the next call: on one pinned core CQL went from 7.9-8.0 to 8.2-8.6 steps/s and CQL+ from 1.5 to
-1.7; agents with small temporaries are unchanged. A process cannot change its
-allocator once it runs, so the commands that train re-execute themselves once with it in LD_PRELOAD.
+each update faults in thousands of fresh pages. tcmalloc keeps freed memory for the next call (the figures:
+docs/PERFORMANCE.md, "Memory allocator"). A process cannot change its allocator once it runs, so the
+commands that train re-execute themselves once with it in LD_PRELOAD.
 
 ABLATE_ALLOCATOR: tcmalloc | jemalloc | system; unset, tcmalloc or else jemalloc when installed.
 """

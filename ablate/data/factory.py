@@ -59,9 +59,8 @@ class GeneratorConfig:
     medium_fraction: float = 1.0 / 3.0  # medium's place between random (0) and expert (1)
 
 
-# Per task. Cartpole is sized for the demo: 64-64 nets, batch 128, 100k steps reach ~800 (random ~28) and
-# make medium, expert and medium-replay of 100k steps in 2-5 minutes on 2 shared cores (ablate bench eval).
-# The 256-256 runs of the other tasks need hours on a CPU (~100 SAC updates/s per core).
+# Per task. Cartpole is sized for the demo: 64-64 nets, batch 128, 100k steps reach ~800 (random ~28) in
+# minutes on a CPU (docs/PERFORMANCE.md, "Making datasets"); the 256-256 runs of the other tasks need hours.
 GENERATORS: dict[str, GeneratorConfig] = {
     "dmc:cartpole-swingup": GeneratorConfig(train_steps=100_000),
     "dmc:finger-turn_hard": GeneratorConfig(train_steps=500_000, sac={"hidden_dims": [256, 256], "policy_lr": 3e-4}),
