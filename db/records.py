@@ -62,6 +62,8 @@ class Job:
     error: str | None = None
     code_version: str | None = None
     activity: str | None = None  # running: what its worker does before training (None: it trains)
+    device: str | None = None  # where its latest attempt trains ('cpu', 'cuda:0 NVIDIA H100', ...)
+    pack_size: int | None = None  # jobs its latest attempt was claimed with, itself included (1: alone)
 
 
 class Checkpoint(NamedTuple):
@@ -114,6 +116,7 @@ class SweepProgress:
     remaining_steps: int  # total_steps - steps_done over its pending and running jobs
     first_failure: Failure | None = None  # the earliest job of the sweep that ended failed or diverged
     activities: tuple[str, ...] = ()  # what its running jobs' workers do before training, one each
+    devices: tuple[str, ...] = ()  # where its running jobs train: one line per device, with jobs and workers
 
 
 @dataclass(frozen=True)

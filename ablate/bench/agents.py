@@ -276,7 +276,7 @@ def _prepare_agent(preset: str, data, roof: float, quick: bool, n_steps: int | N
     # a chunk of ~0.25 s (quick) / ~1.5 s, sized from the FLOPs at a guessed 60% of the roofline
     n_steps = n_steps or max(4, int((0.25 if quick else 1.5) * 0.6 * roof * 1e9 / flops))
     # a run as long as the timed chunk: phased agents (IQL non-joint, OnestepRL) then spend each phase's
-    # share of the chunk in it, the shares flops_per_update weights their branches by
+    # share of the chunk in it, the shares flops_per_update weights their phases by
     state = agent.init(jax.random.key(1), hyperparameters(config, n_steps))
     jax.block_until_ready(agent.train_chunk(state, data, key, n_steps))
 

@@ -10,11 +10,11 @@ from sqlalchemy import text
 
 from ablate.cli import main
 from ablate.plan import build_plan, config_hash
-from ablate.plan.store import commit, job_specs, measured_speeds
+from ablate.plan.database import commit, job_specs, measured_speeds
 from agents.choices import ALGOS
 from db import JobFilter, open_store
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SWEEPS = ROOT / "sweeps"
 
 SWEEP = """\
