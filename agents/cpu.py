@@ -1,15 +1,19 @@
-"""Speed work for XLA's CPU backend, switched on in one place: `enabled()`, true when JAX's default backend is
-the CPU. agents.networks asks it; the algorithm modules never do, and on a GPU or TPU every network is plain
-flax. Each piece computes the same function as the plain layers, from the same parameter tree, and stays only
-because it buys >= 5% of some preset's update on the CPU in a paired A/B (docs/PERFORMANCE.md):
+"""Speed work for XLA's CPU backend, all chosen here by one switch: `enabled()`, true when JAX's default
+backend is the CPU. On a GPU or TPU every network is plain flax and every helper below is the plain
+computation. Each piece computes the same function as the plain code, from the same parameter tree, and
+stays only because it bought >= 5% of some preset's update on the CPU in a paired A/B (docs/PERFORMANCE.md):
 
-- `elu`: exp(min(x, 0)) - 1 below zero in place of expm1, which XLA's CPU backend evaluates slowly.
-- `FeaturesFirstMLP`: the critics' MLP with its activations laid out [features, ...rows] instead of flax's
+- `elu`: exp(min(x, 0)) - 1 below zero in place of expm1, which XLA's CPU backend evaluates slowly
+  (agents.networks.activation).
+- `FeaturesFirstMLP`: a critic's MLP with its activations laid out [features, ...rows] instead of flax's
   [...rows, features]. Each weight gradient is then a product of two row-contiguous matrices; rows first
-  it is x^T g, which XLA's CPU backend runs through a slower transposed GEMM. It pays where gradients
-  flow back through many rows (CQL's critics, over 1 + 3n actions per state).
+  it is x^T g, which XLA's CPU backend runs through a slower transposed GEMM. It pays where gradients flow
+  back through many rows (CQL's critics, over 1 + 3n actions per state) and costs where a pass runs
+  forward only (CRR's sampled Q): `features_first_critics` names the algorithms whose critics use it, and
+  agents.networks.net_spec reads it.
 - `mean_value_and_grad`: the gradient of a mean over states accumulated over chunks of the states whose
-  rows stay in cache between the forward and the backward kernels of each layer (CQL's critics).
+  rows stay in cache between each layer's forward and backward kernels (CQL's critics).
+- `sampled_q`: a critic's forward pass over N sampled actions per state in chunks of the samples (CRR).
 """
 
 from __future__ import annotations
@@ -29,7 +33,14 @@ def enabled() -> bool:
     return jax.default_backend() == "cpu"
 
 
+FEATURES_FIRST_CRITICS = frozenset({"cql"})
 GRADIENT_ROWS = 2560  # the most rows of one chunk of `mean_value_and_grad`
+FORWARD_ROWS = 2048  # the most rows of one chunk of `sampled_q`
+
+
+def features_first_critics(algo: str) -> bool:
+    """Whether the critics of `algo` run features first (`FeaturesFirstMLP`)."""
+    return enabled() and algo in FEATURES_FIRST_CRITICS
 
 
 def elu(x: jnp.ndarray) -> jnp.ndarray:
@@ -150,7 +161,7 @@ def mean_value_and_grad(objective: Callable, params: Any, per_state: tuple[tuple
     value_and_grad = jax.value_and_grad(objective, has_aux=True)
     n_states = per_state[0][0].shape[per_state[0][1]]
     rows_per_state = max(math.prod(x.shape[:-1]) for x in arrays) // n_states
-    chunks = _n_chunks(n_states, rows_per_state) if enabled() else 1
+    chunks = _n_chunks(n_states, rows_per_state, GRADIENT_ROWS) if enabled() else 1
     if chunks == 1:
         return value_and_grad(params, *arrays)
 
@@ -167,7 +178,21 @@ def mean_value_and_grad(objective: Callable, params: Any, per_state: tuple[tuple
     return (value / chunks, jax.tree.map(mean, aux)), jax.tree.map(lambda total: total / chunks, grads)
 
 
-def _n_chunks(n_states: int, rows_per_state: int) -> int:
-    """The fewest equal chunks of the states with at most GRADIENT_ROWS rows each (one state each at least)."""
-    return min(k for k in range(1, n_states + 1)
-               if n_states % k == 0 and (n_states // k * rows_per_state <= GRADIENT_ROWS or k == n_states))
+def sampled_q(critic: nn.Module, params: Any, observations: jax.Array, actions: jax.Array) -> jax.Array:
+    """critic.apply({"params": params}, observations, actions) for N actions [N, B, A] sampled at the states
+    [B, obs] -> [..., N, B], a pass without gradient. On the CPU backend it runs in equal chunks of the N
+    samples (lax.map) of at most FORWARD_ROWS rows, whose arrays stay in cache from layer to layer."""
+    n, rows = actions.shape[0], math.prod(actions.shape[1:-1])
+    chunks = _n_chunks(n, rows, FORWARD_ROWS) if enabled() else 1
+    if chunks == 1:
+        return critic.apply({"params": params}, observations, actions)
+    q = jax.lax.map(lambda chunk: critic.apply({"params": params}, observations, chunk),
+                    actions.reshape((chunks, n // chunks) + actions.shape[1:]))  # [chunks, ..., N / chunks, B]
+    q = jnp.moveaxis(q, 0, -3)
+    return q.reshape(q.shape[:-3] + (n,) + q.shape[-1:])
+
+
+def _n_chunks(n_items: int, rows_per_item: int, max_rows: int) -> int:
+    """The fewest equal chunks of the items with at most max_rows rows each (one item each at least)."""
+    return min(k for k in range(1, n_items + 1)
+               if n_items % k == 0 and (n_items // k * rows_per_item <= max_rows or k == n_items))

@@ -1,7 +1,7 @@
 """Networks shared by every agent: an MLP with the paper's init / LayerNorm / activation choices, critic
 ensembles vmapped over their parameters, and the policy heads; plain flax layers, except on XLA's CPU
-backend, where the critics and the elu activation use agents.cpu's faster equivalents (same values, same
-parameters). This module alone asks which backend runs.
+backend, where elu and the critics of the algorithms agents.cpu names use its faster equivalents (same
+values, same parameters).
 
 Structural choices arrive as a `NetSpec` (hashable, static); nothing here reads numeric hyperparameters.
 """
@@ -37,6 +37,7 @@ class NetSpec(NamedTuple):
     activation: str  # relu | elu
     layer_norm: bool
     init: str  # lecun | ort-1.41 | ort-0.01
+    features_first: bool = False  # a layout of the activations, not a function: see agents.cpu
 
 
 def net_spec(choices: Mapping[str, Any], role: str) -> NetSpec:
@@ -52,7 +53,8 @@ def net_spec(choices: Mapping[str, Any], role: str) -> NetSpec:
     activation = choices["activation"]
     if role == "policy" and choices.get("policy_activation", "same") != "same":
         activation = choices["policy_activation"]
-    return NetSpec(tuple(choices["hidden_dims"]), activation, with_ln, choices["init"])
+    features_first = role == "critic" and cpu.features_first_critics(choices["algo"])
+    return NetSpec(tuple(choices["hidden_dims"]), activation, with_ln, choices["init"], features_first)
 
 
 def kernel_inits(init: str) -> tuple[Callable, Callable]:
@@ -99,15 +101,16 @@ class MLP(nn.Module):
 
 class Critic(nn.Module):
     """Q(s, a), or V(s) when called without actions; one scalar per row. Observations broadcast against
-    actions with extra leading axes ([B, obs] with [N, B, act]: N sampled actions per state). On the CPU
-    backend the MLP is agents.cpu.FeaturesFirstMLP: the same parameters (under the same name) and values."""
+    actions with extra leading axes ([B, obs] with [N, B, act]: N sampled actions per state). With
+    spec.features_first the MLP is agents.cpu.FeaturesFirstMLP: the same parameters (under the same name)
+    and values."""
 
     spec: NetSpec
 
     @nn.compact
     def __call__(self, observations: jnp.ndarray, actions: jnp.ndarray | None = None) -> jnp.ndarray:
         inputs = (observations,) if actions is None else (observations, actions)
-        if not cpu.enabled():
+        if not self.spec.features_first:
             return MLP(self.spec, 1)(*inputs)[..., 0]
         spec = self.spec
         mlp = cpu.FeaturesFirstMLP(spec.hidden_dims, 1, activation(spec.activation), spec.layer_norm,

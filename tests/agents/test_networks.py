@@ -2,14 +2,12 @@
 state-dependent std, twin critics as one vmapped network."""
 
 import math
-from unittest import mock
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from agents import cpu
 from agents.choices import resolve
 from agents.networks import (
     LOG_STD_MAX,
@@ -174,8 +172,7 @@ def test_each_layer_of_an_ensemble_is_one_product_over_its_members():
     critic = critic_ensemble(spec, 2)
     obs, act = jnp.ones((5, OBS)), jnp.ones((5, ACT))
     params = critic.init(jax.random.key(0), obs, act)
-    with mock.patch.object(cpu, "enabled", lambda: False):
-        dots = primitives(jax.make_jaxpr(lambda p: critic.apply(p, obs, act))(params).jaxpr, "dot_general")
+    dots = primitives(jax.make_jaxpr(lambda p: critic.apply(p, obs, act))(params).jaxpr, "dot_general")
     assert len(dots) == 3
 
 
