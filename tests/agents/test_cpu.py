@@ -89,7 +89,7 @@ def test_elu_matches_flax_and_its_gradient():
 
 
 def test_a_cql_update_is_the_same_either_way():
-    """CQL, whose critics run over (1 + 3n) x B rows, features first and (with chunks of at most 200 rows:
+    """CQL, whose critics run over (1 + 3n) x B rows, features first and (with chunks of at most 208 rows:
     4 of 16 states) chunked: one update from the same state gives the same state and metrics."""
     config = resolve("cql_plus", {**SMALL, "cql.n_actions": 4})
     batch, key = sample_batch(dataset(), jax.random.key(0), SMALL["batch_size"]), jax.random.key(1)
@@ -100,7 +100,7 @@ def test_a_cql_update_is_the_same_either_way():
         return jax.jit(algorithm.update)(state, batch, key)
 
     assert cpu._n_chunks(SMALL["batch_size"], 1 + 3 * 4, cpu.GRADIENT_ROWS) == 1
-    with mock.patch.object(cpu, "GRADIENT_ROWS", 200):
+    with mock.patch.object(cpu, "GRADIENT_ROWS", 208):
         assert cpu._n_chunks(SMALL["batch_size"], 1 + 3 * 4, cpu.GRADIENT_ROWS) == 4
         fast, fast_metrics = one_update()
     with plain():
