@@ -39,7 +39,8 @@ def plan(
 
     built = build_plan(read_sweep(file), str(file))
     url = db_url(db)
-    console = Console(width=None if sys.stdout.isatty() or os.environ.get("COLUMNS") else 120)
+    # soft wrap: a line under the table stays one line (a long database URL must not split it for grep)
+    console = Console(width=None if sys.stdout.isatty() or os.environ.get("COLUMNS") else 120, soft_wrap=True)
     if dry_run:
         known, speeds = preview(built, url)
         render(summarize(built, known, speeds, gpus=visible_gpus(), probes=read_cache()), console)

@@ -4,10 +4,11 @@ the best trial becomes a baseline `ablate plan` accepts; a job pruned while it r
 
 Determinism: the study runs on one worker, so a trial's jobs run one after the other in the order they were
 planned, and the first step of a trial is judged only after every earlier trial has ended (the tuner reads
-statuses after rows). The first two trials are enqueued: a good learning rate (1e-3: ~2 normalised) and a
-clearly bad one (3.0: the hopper falls at once, ~0.6 at every evaluation, below any other here), and the
-median pruner needs one complete trial. So trial 1 is pruned at its first step whatever the CPU's speed,
-and the best trial is a good one; the sampled trials 2-5 may land anywhere.
+statuses after rows). The first three trials are enqueued: two good learning rates (1e-3 and 5e-4: ~2
+normalised) and a clearly bad one (3.0: the hopper falls at once, ~0.6 at every evaluation, below any other
+here), and the median pruner prunes nothing before two trials are complete. So trials 0 and 1 complete
+(the importances need two), trial 2 is pruned at its first step whatever the CPU's speed, and the best
+trial is a good one; the sampled trials 3-5 may land anywhere.
 """
 
 from __future__ import annotations
@@ -43,12 +44,13 @@ space:
   policy_lr: {{low: 1e-4, high: 3.0, log: true}}
 enqueue:
   - {{policy_lr: 1e-3}}
+  - {{policy_lr: 5e-4}}
   - {{policy_lr: 3.0}}
 datasets: ["d4rl:{dataset}"]
 seeds: 2
 trials: 6
 sampler: {{seed: 0}}
-pruner: {{type: median, startup_trials: 1}}
+pruner: {{type: median, startup_trials: 2}}
 train: {{steps: 300, eval_every: 100, eval_episodes: 2, running_window: 3}}
 """
 
@@ -91,10 +93,11 @@ def test_a_study_finishes_prunes_the_bad_learning_rate_early_and_ranks_a_good_tr
     study = load(url)
     assert [t.number for t in study.trials] == [0, 1, 2, 3, 4, 5]
     assert all(t.state in (TrialState.COMPLETE, TrialState.PRUNED) for t in study.trials), output
-    bad = study.trials[1]
+    assert [t.state for t in study.trials[:2]] == [TrialState.COMPLETE] * 2
+    bad = study.trials[2]
     assert bad.params == {"policy_lr": 3.0} and bad.state == TrialState.PRUNED
     assert bad.last_step == 100 < 300  # stopped at its first evaluation, not at the end
-    assert "trial 1 pruned at step 100" in output
+    assert "trial 2 pruned at step 100" in output
     best = study.best_trial
     assert best.params["policy_lr"] != 3.0 and best.value > bad.value
     with open_store(url) as store:
@@ -163,7 +166,7 @@ def test_ctrl_c_then_a_kill_mid_study_and_running_again_completes_each_trial_onc
     study = load(url, "stopped")
     assert [t.number for t in study.trials] == [0, 1, 2, 3, 4, 5]  # none lost, none asked twice
     assert all(t.state in (TrialState.COMPLETE, TrialState.PRUNED) for t in study.trials)
-    assert study.trials[1].state == TrialState.PRUNED and study.trials[1].last_step == 100
+    assert study.trials[2].state == TrialState.PRUNED and study.trials[2].last_step == 100
     with open_store(url) as store:
         assert set(trial_jobs.study_jobs(store.engine, "stopped")) == {0, 1, 2, 3, 4, 5}
         assert {job.status for job in store.jobs(JobFilter(sweep="stopped"))} <= {"done", "pruned"}
