@@ -2,7 +2,7 @@
 
 For each agent (obs 17, act 6, batch 256, 256-256 networks, otherwise its preset):
   <preset>.steps_per_s     gradient steps per second of the fused loop (train_chunk, lax.scan in one jit)
-  <preset>.gflop_per_update  XLA's cost analysis of one compiled update (branches weighted by their share)
+  <preset>.gflop_per_update  XLA's cost analysis of one update (agents.flops: phases by share, loops per iteration)
   <preset>.roofline_share  achieved FLOP/s over the float32 matmul roofline, timed in the same rounds
   <preset>.fused_speedup   fused loop over one jitted call per step (sample + update) from Python
   <preset>.eval_episodes_per_s  evaluation speed: 1000-step dmc:cheetah-run episodes per second in the
@@ -276,7 +276,7 @@ def _prepare_agent(preset: str, data, roof: float, quick: bool, n_steps: int | N
     # a chunk of ~0.25 s (quick) / ~1.5 s, sized from the FLOPs at a guessed 60% of the roofline
     n_steps = n_steps or max(4, int((0.25 if quick else 1.5) * 0.6 * roof * 1e9 / flops))
     # a run as long as the timed chunk: phased agents (IQL non-joint, OnestepRL) then spend each phase's
-    # share of the chunk in it, the shares flops_per_update weights their branches by
+    # share of the chunk in it, the shares flops_per_update weights their phases by
     state = agent.init(jax.random.key(1), hyperparameters(config, n_steps))
     jax.block_until_ready(agent.train_chunk(state, data, key, n_steps))
 
