@@ -77,12 +77,13 @@ def test_worker_reexecutes_itself_with_tcmalloc_keeping_its_pid(tmp_path):
     out = _worker(tmp_path)
     line = next(line for line in out.splitlines() if "memory allocator" in line)
     name, rest = line.split(": ", 1)
-    assert rest.endswith("memory allocator tcmalloc")
+    assert "memory allocator tcmalloc" in rest.split(", ")
     assert name.endswith(":" + rest.split()[1].rstrip(","))  # the name (host:pid) was made before the exec
 
 
 def test_worker_keeps_the_system_allocator_when_asked(tmp_path):
-    assert _worker(tmp_path, ABLATE_ALLOCATOR="system").strip().endswith("memory allocator system")
+    line = next(line for line in _worker(tmp_path, ABLATE_ALLOCATOR="system").splitlines() if "memory allocator" in line)
+    assert "memory allocator system" in line.split(", ")
 
 
 def test_bad_allocator_variable_exits_2_with_one_line(tmp_path):

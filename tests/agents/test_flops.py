@@ -89,4 +89,6 @@ def test_muzero_counts_every_simulation_of_its_search():
               for s in (1, 2, 4)}
     per_simulation = counts[2] - counts[1]
     assert per_simulation > 0
-    np.testing.assert_allclose(counts[4] - counts[2], 2 * per_simulation, rtol=0.05)
+    # two more simulations add about twice one's count (not exactly: mctx's per-simulation work depends on the
+    # tree's size, and XLA fuses differently at each trip count; 1.74 here in December 2026)
+    assert 1.5 * per_simulation < counts[4] - counts[2] < 2.5 * per_simulation

@@ -133,7 +133,8 @@ def test_a_task_gives_its_workers_their_gpus_memory_share_and_compile_cache(monk
                       gpus_per_task=1)
     for name in ("XLA_PYTHON_CLIENT_MEM_FRACTION", "XLA_CLIENT_MEM_FRACTION", "XLA_PYTHON_CLIENT_PREALLOCATE",
                  "CUDA_VISIBLE_DEVICES", "JAX_COMPILATION_CACHE_DIR"):
-        monkeypatch.delenv(name, raising=False)
+        monkeypatch.setenv(name, "")  # recorded, so what _set_environment sets is undone after the test
+        monkeypatch.delenv(name)
     monkeypatch.setenv("TMPDIR", str(tmp_path))
     task._set_environment(1)
     assert os.environ["CUDA_VISIBLE_DEVICES"] == "5"  # the second task's GPU
