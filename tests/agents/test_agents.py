@@ -38,6 +38,7 @@ def assert_trees_close(a, b, rtol=2e-4, atol=2e-5):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=rtol, atol=atol)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("preset, overrides", PRESETS)
 def test_train_chunk_equals_the_same_steps_one_at_a_time(preset, overrides):
     agent, state = agent_and_state(preset, overrides)
@@ -123,6 +124,7 @@ def test_td3_bc_targets_come_from_the_target_actor():
     assert float(target_changed["critic_loss"]) != pytest.approx(float(reference["critic_loss"]), rel=1e-3)
 
 
+@pytest.mark.slow
 def test_td3_bc_updates_the_actor_and_targets_every_policy_delay_steps():
     agent, state = agent_and_state("td3_bc", {"td3_bc.policy_delay": 3})
     data, key = dataset(), jax.random.key(0)
@@ -138,6 +140,7 @@ def test_td3_bc_updates_the_actor_and_targets_every_policy_delay_steps():
     assert all(critic_moved)
 
 
+@pytest.mark.slow
 def test_cql_lagrange_tunes_alpha_prime_only_when_on():
     data, key = dataset(), jax.random.key(0)
     for lagrange in (False, True):
@@ -158,6 +161,7 @@ def test_cql_penalty_weight_changes_the_critic_update():
     assert not np.allclose(jax.tree.leaves(results[0])[0], jax.tree.leaves(results[1])[0])
 
 
+@pytest.mark.slow
 def test_the_state_is_plain_arrays_and_survives_an_orbax_round_trip(tmp_path):
     import orbax.checkpoint as ocp
 

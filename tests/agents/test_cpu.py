@@ -88,6 +88,7 @@ def test_elu_matches_flax_and_its_gradient():
     np.testing.assert_allclose(jax.vmap(jax.grad(cpu.elu))(x), jax.vmap(jax.grad(jax.nn.elu))(x), atol=1e-6)
 
 
+@pytest.mark.slow
 def test_a_cql_update_is_the_same_either_way():
     """CQL, whose critics run over (1 + 3n) x B rows, features first and (with chunks of at most 208 rows:
     4 of 16 states) chunked: one update from the same state gives the same state and metrics."""

@@ -74,6 +74,7 @@ def test_iql_non_joint_counts_each_phase_by_its_share():
     np.testing.assert_allclose(agent.flops_per_update(state, batch, key), 0.25 * critics + 0.75 * policy, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_muzero_counts_every_simulation_of_its_search():
     """MuZero's search is a fori_loop over simulations (mctx): each one is counted, so the count grows by
     the same amount per simulation added, while XLA alone counts one."""

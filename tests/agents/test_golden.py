@@ -11,6 +11,7 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from fixed_states import ACT, B, agent_and_state, fresh, np_batch, target
 from numpy_reference import (
     adam_first_step,
@@ -53,6 +54,7 @@ def test_bc_update_reports_the_mse_of_a_reparameterised_sample(batch):
 
 
 # ---------------------------------------------------------------------- CRR+
+@pytest.mark.slow
 def test_crr_plus_update_reports_the_expectile_critic_loss_and_the_advantage_weighted_actor_loss(batch):
     config, agent, state = agent_and_state("crr_plus", policy=fresh("policy"), critic=fresh("critic"),
                                            target_policy=target("target_policy"),
@@ -125,6 +127,7 @@ def test_sac_update_reports_the_max_backup_without_entropy(batch):
 
 
 # ---------------------------------------------------------------------- CQL
+@pytest.mark.slow
 def test_cql_update_reports_the_importance_weighted_penalty(batch):
     log_alpha, key = math.log(0.5), jax.random.key(6)
     config, state, metrics = soft_actor_critic_update("cql", batch, key, log_alpha)

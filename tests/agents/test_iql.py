@@ -54,6 +54,7 @@ def test_phase_boundary_and_the_phase_lr_schedule():
         np.testing.assert_allclose(float(got), 1e-3 * factor, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_the_joint_update_follows_the_official_order():
     """V takes its step on the target critics; Q regresses to r + gamma (1 - d) V_new(s')."""
     agent, state = agent_and_state("iql")
@@ -78,6 +79,7 @@ def test_the_joint_update_follows_the_official_order():
     assert float(agent.update(scrambled, batch, key)[1]["value_loss"]) == pytest.approx(float(metrics["value_loss"]))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("preset", ["iql", "iql_nonjoint"])
 def test_train_chunk_equals_the_same_steps_one_at_a_time(preset):
     agent, state = agent_and_state(preset, total_steps=CHUNK)  # non-joint: the chunk crosses the switch

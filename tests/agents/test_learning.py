@@ -23,6 +23,7 @@ def train(preset, overrides, data, steps, seed=0):
     return agent, state
 
 
+@pytest.mark.slow
 def test_bc_learns_to_balance_quickly(pendulum_data):
     assert pendulum_data.random_return < 15 and pendulum_data.episode_returns.max() == HORIZON
     agent, state = train("bc", {"policy_lr": 1e-3}, pendulum_data, steps=500)
@@ -35,6 +36,7 @@ def test_bc_learns_to_balance_quickly(pendulum_data):
     ("sac", {}, 3000),
     pytest.param("cql", {"cql.n_actions": 4}, 3000, marks=pytest.mark.slow),  # ~12-18 s
 ])
+@pytest.mark.slow
 def test_each_agent_beats_the_random_policy(pendulum_data, preset, overrides, steps):
     agent, state = train(preset, overrides, pendulum_data, steps)
     assert evaluate(agent, state, episodes=5) > 5 * pendulum_data.random_return

@@ -27,6 +27,7 @@ def train(preset, overrides, data, steps, seed=0):
     return agent, state
 
 
+@pytest.mark.slow
 def test_iql_learns_to_balance_quickly(pendulum_data):
     agent, state = train("iql", {"reward_norm": False}, pendulum_data, steps=1000)
     assert evaluate(agent, state, episodes=3) > 5 * pendulum_data.random_return

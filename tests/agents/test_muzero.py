@@ -53,6 +53,7 @@ def tiny_model():
     return model, model.init(jax.random.key(0), OBS)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["mcts", "gumbel"])
 def test_search_returns_bounded_actions_and_visit_counts_that_sum_to_the_simulations(tiny_model, kind):
     model, params = tiny_model
@@ -70,6 +71,7 @@ def test_search_returns_bounded_actions_and_visit_counts_that_sum_to_the_simulat
     assert len({tuple(a) for a in result.actions.reshape(-1, ACT)}) == 10 * N_SAMPLES
 
 
+@pytest.mark.slow
 def test_the_reanalysed_policy_target_is_a_distribution_over_the_n_samples(tiny_model):
     model, params = tiny_model
     search = make_search(model, N_SAMPLES, SIMULATIONS, "mcts")
@@ -97,6 +99,7 @@ def test_categorical_heads_round_trip_their_scalars():
     assert float(head.loss(logits, jnp.asarray([42.0]))[0]) < float(head.loss(logits, jnp.asarray([-42.0]))[0])
 
 
+@pytest.mark.slow
 def test_each_loss_falls_on_a_tiny_dataset():
     config = tiny_config()
     agent = make_agent(config, OBS, ACT)
@@ -129,6 +132,7 @@ def test_the_target_network_is_a_copy_refreshed_every_target_period_steps(period
     assert all(same) if refreshed else not any(same)  # 50 = 2 x 25; 7 x 7 = 49, then one more step
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("act", ["search", "policy"])
 def test_act_returns_bounded_actions_for_a_batch_of_environments(act):
     config = tiny_config(**{"muzero.act": act})

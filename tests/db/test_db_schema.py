@@ -113,6 +113,7 @@ def test_a_newer_postgresql_database_is_refused_and_keeps_its_revision(pg_url):
     assert migrate.current(pg_url).current == "0099"
 
 
+@pytest.mark.slow
 def test_an_older_database_is_refused_with_the_upgrade_hint_until_ablate_db_upgrade(db_url):
     migrate.upgrade(db_url, "0001")
     assert migrate.current(db_url).current == "0001"

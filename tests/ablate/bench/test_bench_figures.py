@@ -83,6 +83,7 @@ def test_run_suites_saves_every_figure_and_says_when_one_fell_short(monkeypatch,
     assert "skipped" not in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_packed_rows_count_k_members_of_steps_each_against_one_job_alone():
     from ablate.bench.agents import random_data
     from ablate.bench.pack import packed_rows

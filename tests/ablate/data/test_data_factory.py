@@ -38,6 +38,7 @@ def home(made, monkeypatch):
     return made[0]
 
 
+@pytest.mark.slow
 def test_every_level_is_a_minari_dataset_with_the_generator_in_its_metadata(home, monkeypatch):
     for level in LEVELS:
         name = f"gym:hopper/{level}"
@@ -151,6 +152,7 @@ def test_concurrent_makers_train_once_and_agree(tmp_path):
     assert logs.count("gym:hopper/medium exists: kept") == 1, logs
 
 
+@pytest.mark.slow
 def test_the_same_seed_makes_the_same_dataset(made, tmp_path, monkeypatch):
     original = load_dataset_from(made[0], "gym:hopper/medium", monkeypatch)
     monkeypatch.setenv("ABLATE_HOME", str(tmp_path))
