@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from ablate.cli._filters import DB_OPTION, FILTER_OPTION, SWEEP_OPTION, parse_filters
-from ablate.cli.run import PACK_HELP, parse_pack
+from ablate.cli.run import PACK_HELP, check_worker_options, parse_pack
 from ablate.errors import UserError
 
 ORDER = 25
@@ -50,7 +50,6 @@ def submit(
     Watch with `ablate status`, the task logs in the printed folder, and squeue. Stop with `scancel ARRAY`
     (the workers give their jobs back) or `ablate cancel --sweep S` (the jobs are cancelled).
     """
-    from ablate.cli.run import check_worker_options
     from ablate.cluster import submit as cluster
     from ablate.settings import db_url
     from db.engine import shown
