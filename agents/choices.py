@@ -1,28 +1,27 @@
-"""Every implementation choice, defined once, and the named presets built from them.
+"""Every implementation choice, defined once, and the rules that tie a configuration's choices together.
 
-A choice has a key, the values it may take, its default, the algorithms it applies to, whether it changes
-the compiled program (`static`: shapes and structure) or only enters it as a number (`static=False`: learning
-rates, discount, expectile, ...), and the paper's label for each value (LN / non-LN, ORT-1.41, lr=1e-4, ...).
-Per-algorithm choices are keyed `<algo>.<name>` (e.g. `crr.double_q`); a sweep may write the short name
-(`double_q`) when it is unambiguous for its algorithm.
+A choice (agents/choice_type.py) has a key, the values it may take, its default, the algorithms it applies
+to, whether it changes the compiled program (`static`: shapes and structure) or only enters it as a number
+(`static=False`: learning rates, discount, expectile, ...), and the paper's label for each value (LN /
+non-LN, ORT-1.41, lr=1e-4, ...). Per-algorithm choices are keyed `<algo>.<name>` (e.g. `crr.double_q`); a
+sweep may write the short name (`double_q`) when it is unambiguous for its algorithm.
 
 A new choice's default must be the behaviour from before it existed: jobs planned earlier are completed with
 the defaults (`with_defaults`) and must still mean what they meant.
 
-A preset is an algorithm plus the values that differ from the defaults below. `resolve(preset, overrides)`
-returns the complete configuration of a job: every choice that applies to the algorithm, filled in.
-This module is plain Python, so the planner, the validation messages and the reports all read it too.
+`resolve_algo(algo, values)` returns the complete configuration of a job: every choice that applies to the
+algorithm, filled in. The named presets built from these choices are in agents/presets.py, the phase layout
+of the algorithms trained in phases in agents/phases.py. This module is plain Python, so the planner, the
+validation messages and the reports all read it too.
 """
 
 from __future__ import annotations
 
 import importlib.util
-import math
-import struct
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
 from typing import Any
 
+from agents.choice_type import Choice, ChoiceError, bool_label, format_number, named_label
 from hints import did_you_mean
 
 # The algorithms the registry defines. ALGOS, the ones a sweep may name, are those with an agent module
@@ -39,140 +38,6 @@ _ALL = frozenset(ALGOS)
 # it has no separate policy learning rate or schedule and no Polyak rate
 _POLICY_LR_ALGOS = _ALL - {"muzero"}
 _POLYAK_ALGOS = _CRITIC_ALGOS - {"muzero"}
-
-
-class ChoiceError(ValueError):
-    """A choice key or value that is not allowed; the message says why and suggests a fix."""
-
-    is_user_error = True  # the CLI prints it as one line and exits 2
-
-
-def format_number(value: float) -> str:
-    """1e-4 -> '1e-4', 3e-4 -> '3e-4', 0.7 -> '0.7', 2.5 -> '2.5', 100.0 -> '100'."""
-    if value != 0 and (abs(value) < 1e-2 or abs(value) >= 1e5):
-        mantissa, exponent = f"{value:.6e}".split("e")
-        mantissa = mantissa.rstrip("0").rstrip(".")
-        return f"{mantissa}e{int(exponent)}"
-    return f"{value:g}"
-
-
-def _bool_label(on: str, off: str | None = None) -> Callable[[Any], str]:
-    return lambda value: on if value else (off or f"non-{on}")
-
-
-def _named(prefix: str) -> Callable[[Any], str]:
-    def label(value: Any) -> str:
-        if isinstance(value, bool):
-            return f"{prefix}={'on' if value else 'off'}"
-        if isinstance(value, float):
-            return f"{prefix}={format_number(value)}"
-        if isinstance(value, list | tuple):
-            return f"{prefix}={'x'.join(str(v) for v in value)}"
-        return f"{prefix}={value}"
-
-    return label
-
-
-@dataclass(frozen=True)
-class Choice:
-    key: str
-    kind: type  # bool, int, float, str, list (of ints)
-    default: Any
-    agents: frozenset[str]
-    help: str
-    values: tuple | None = None  # the allowed set, when it is a set
-    low: float | None = None  # allowed range, when it is a range (inclusive unless open)
-    high: float | None = None
-    open_low: bool = False
-    open_high: bool = False
-    static: bool = True  # True: changes the compiled program; False: a number fed into it
-    # True: a choice about the data the agent trains on (reward scaling, x% filtering, observation
-    # standardisation), applied by the training loop before the agent sees a batch; no part of the agent
-    data: bool = False
-    label_fn: Callable[[Any], str] | None = field(default=None, compare=False)
-    labels: Mapping[Any, str] | None = field(default=None, compare=False)
-
-    @property
-    def short(self) -> str:
-        return self.key.split(".", 1)[-1]
-
-    def label(self, value: Any) -> str:
-        """The paper's name for this value: 'LN', 'non-DQ', 'ORT-1.41', 'lr=1e-4', 'a=50'."""
-        if self.labels is not None:
-            for known, text in self.labels.items():
-                if known == value and type(known) is type(value):
-                    return text
-        if self.label_fn is not None:
-            return self.label_fn(value)
-        return _named(self.short)(value)
-
-    def allowed(self) -> str:
-        if self.values is not None:
-            return ", ".join(_show(v) for v in self.values)
-        if self.low is not None or self.high is not None:
-            left = "(" if self.open_low or self.low is None else "["
-            right = ")" if self.open_high or self.high is None else "]"
-            low = "-inf" if self.low is None else _show(self.low)
-            high = "inf" if self.high is None else _show(self.high)
-            return f"{self.kind.__name__} in {left}{low}, {high}{right}"
-        if self.kind is list:
-            return "a non-empty list of positive integers"
-        return self.kind.__name__
-
-    def check(self, value: Any) -> Any:
-        """The value in canonical form (ints as floats where floats are meant), or ChoiceError."""
-        value = self._coerce(value)
-        if self.values is not None and not any(value == v and type(value) is type(v) for v in self.values):
-            hint = did_you_mean(value, [v for v in self.values if isinstance(v, str)]) if isinstance(value, str) else ""
-            raise ChoiceError(f"{self.key} must be one of {self.allowed()}, not {_show(value)}{hint}")
-        if self.kind in (int, float):
-            if self.low is not None and (value < self.low or (self.open_low and value == self.low)):
-                raise ChoiceError(f"{self.key} must be {self.allowed()}, not {_show(value)}")
-            if self.high is not None and (value > self.high or (self.open_high and value == self.high)):
-                raise ChoiceError(f"{self.key} must be {self.allowed()}, not {_show(value)}")
-        return value
-
-    def _coerce(self, value: Any) -> Any:
-        wrong = ChoiceError(f"{self.key} must be {self.allowed()}, not {_show(value)}")
-        if self.kind is bool:
-            # layer_norm also takes 'policy' / 'critic'; its values list says so.
-            if isinstance(value, bool) or (self.values and value in self.values):
-                return value
-            raise wrong
-        if self.kind is float:
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise wrong
-            if not math.isfinite(value):
-                raise wrong
-            return float(value)
-        if self.kind is int:
-            if isinstance(value, bool) or not isinstance(value, int):
-                if isinstance(value, float) and value.is_integer():
-                    return int(value)
-                raise wrong
-            return value
-        if self.kind is str:
-            if not isinstance(value, str):
-                raise wrong
-            return value
-        if self.kind is list:
-            if not isinstance(value, list | tuple) or not value:
-                raise wrong
-            if not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in value):
-                raise wrong
-            return list(value)
-        raise wrong
-
-
-def _show(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return format_number(value)
-    if isinstance(value, str):
-        return repr(value)
-    return str(value)
-
 
 _LR = dict(kind=float, low=0.0, open_low=True, static=False)
 
@@ -193,41 +58,41 @@ CHOICES: dict[str, Choice] = {
                "code: the policy is always relu)", values=("same", "relu", "elu"),
                labels={"same": "act-shared", "relu": "relu-policy", "elu": "elu-policy"}),
         Choice("hidden_dims", list, [256, 256], _ALL, "hidden layer widths of every network",
-               label_fn=_named("h")),
-        Choice("batch_size", int, 256, _ALL, "transitions per gradient step", low=1, label_fn=_named("bs")),
+               label_fn=named_label("h")),
+        Choice("batch_size", int, 256, _ALL, "transitions per gradient step", low=1, label_fn=named_label("bs")),
         # --- optimisation ---
         Choice("policy_lr", agents=_POLICY_LR_ALGOS, default=3e-4, help="policy (actor) learning rate",
-               label_fn=_named("lr"), **_LR),
+               label_fn=named_label("lr"), **_LR),
         Choice("policy_lr_schedule", str, "constant", _POLICY_LR_ALGOS, "policy learning-rate schedule: constant, or cosine decay over the run",
                values=("constant", "cosine"), static=False, labels={"constant": "non-cos", "cosine": "cos"}),
         Choice("lr", agents=_CRITIC_ALGOS, default=3e-4, help="critic (Q and V) learning rate; MuZero's whole model",
-               label_fn=_named("qlr"), **_LR),
+               label_fn=named_label("qlr"), **_LR),
         Choice("discount", float, 0.99, _CRITIC_ALGOS, "discount factor gamma", low=0.0, high=1.0,
-               open_high=True, static=False, label_fn=_named("gamma")),
+               open_high=True, static=False, label_fn=named_label("gamma")),
         Choice("tau", float, 5e-3, _POLYAK_ALGOS, "Polyak rate of the target networks", low=0.0, high=1.0,
-               open_low=True, static=False, label_fn=_named("tau")),
+               open_low=True, static=False, label_fn=named_label("tau")),
         Choice("reward_norm", bool, False, _CRITIC_ALGOS, "rewards scaled by 1000 / (max return - min return) of "
                "the dataset: true, false, or 'd4rl': only on D4RL-style MuJoCo locomotion data (evaluated on "
                "gym: envs), not on dm_control data (dmc:, rlu:), as the seed's code", static=False,
                values=(False, True, "d4rl"), labels={True: "RN", False: "non-RN", "d4rl": "RN-D4RL"}, data=True),
         Choice("obs_norm", bool, False, _DATA_ALGOS, "observations standardised by the dataset's mean and std "
                "(std + 1e-3), in training and evaluation alike (official TD3+BC; the seed's code: off)",
-               static=False, data=True, label_fn=_bool_label("obs-norm")),
+               static=False, data=True, label_fn=bool_label("obs-norm")),
         # --- Gaussian policy head ---
         Choice("tanh_squash", bool, True, _GAUSSIAN_POLICY_ALGOS, "true: a = tanh(N(mu, sigma)); false: a = clip(N(tanh(mu), sigma), -1, 1)",
-               label_fn=_bool_label("TS")),
+               label_fn=bool_label("TS")),
         Choice("state_dependent_std", bool, True, _GAUSSIAN_POLICY_ALGOS, "true: the network outputs the log-std; false: a learned vector",
-               label_fn=_bool_label("SD")),
+               label_fn=bool_label("SD")),
         Choice("policy_log_std_affine", bool, False, _GAUSSIAN_POLICY_ALGOS, "log-std = m * raw + o with a "
                "learned multiplier m (from 1) and offset o (from policy_log_std_offset), as the seed's code and "
-               "JaxCQL; false: raw + policy_log_std_offset", label_fn=_bool_label("LSA")),
+               "JaxCQL; false: raw + policy_log_std_offset", label_fn=bool_label("LSA")),
         Choice("policy_log_std_offset", float, 0.0, _GAUSSIAN_POLICY_ALGOS, "added to the network's log-std "
-               "(the seed: -1, an initial std of ~0.37; 0: ~1)", low=-5.0, high=2.0, label_fn=_named("lso")),
+               "(the seed: -1, an initial std of ~0.37; 0: ~1)", low=-5.0, high=2.0, label_fn=named_label("lso")),
         Choice("policy_log_std_max", float, 2.0, _GAUSSIAN_POLICY_ALGOS, "upper clip of the log-std (the lower "
-               "is -5; the seed's OnestepRL: 0)", low=-5.0, high=10.0, open_low=True, label_fn=_named("lsmax")),
+               "is -5; the seed's OnestepRL: 0)", low=-5.0, high=10.0, open_low=True, label_fn=named_label("lsmax")),
         Choice("nonts_clip_train", bool, True, _GAUSSIAN_POLICY_ALGOS, "non-TS only: training samples clipped "
                "to [-1, 1] (the paper's formula); false: unclipped in training, clipped only when acting (the "
-               "seed's code)", label_fn=_bool_label("clip-train")),
+               "seed's code)", label_fn=bool_label("clip-train")),
         # --- BC and x% BC ---
         Choice("bc.mode", str, "mse", frozenset({"bc"}), "mse of a reparameterised sample, or negative log-likelihood",
                values=("mse", "nll"), label_fn=str),
@@ -241,157 +106,102 @@ CHOICES: dict[str, Choice] = {
                labels={"episodes": "top-episodes", "transitions": "top-transitions"}),
         # --- TD3+BC ---
         Choice("td3_bc.alpha", float, 2.5, frozenset({"td3_bc"}), "weight of Q against BC: lambda = alpha / mean|Q|",
-               low=0.0, static=False, label_fn=_named("alpha")),
+               low=0.0, static=False, label_fn=named_label("alpha")),
         Choice("td3_bc.policy_noise", float, 0.2, frozenset({"td3_bc"}), "std of the target policy smoothing noise",
-               low=0.0, static=False, label_fn=_named("noise")),
+               low=0.0, static=False, label_fn=named_label("noise")),
         Choice("td3_bc.noise_clip", float, 0.5, frozenset({"td3_bc"}), "clip of the target policy smoothing noise",
-               low=0.0, static=False, label_fn=_named("noise_clip")),
+               low=0.0, static=False, label_fn=named_label("noise_clip")),
         Choice("td3_bc.policy_delay", int, 2, frozenset({"td3_bc"}), "critic updates per actor and target update",
-               low=1, label_fn=_named("delay")),
+               low=1, label_fn=named_label("delay")),
         # --- CQL (SAC-based) ---
         Choice("cql.n_actions", int, 10, frozenset({"cql"}), "actions sampled from pi(s), pi(s') and U(-1,1) each for the logsumexp",
-               low=1, label_fn=_named("a")),
+               low=1, label_fn=named_label("a")),
         Choice("cql.alpha", float, 5.0, frozenset({"cql"}), "weight of the conservative penalty (min_q_weight)",
-               low=0.0, static=False, label_fn=_named("cql_alpha")),
+               low=0.0, static=False, label_fn=named_label("cql_alpha")),
         Choice("cql.temperature", float, 1.0, frozenset({"cql"}), "temperature of the logsumexp",
-               low=0.0, open_low=True, static=False, label_fn=_named("cql_temp")),
+               low=0.0, open_low=True, static=False, label_fn=named_label("cql_temp")),
         Choice("cql.lagrange", bool, False, frozenset({"cql"}), "tune the penalty weight by dual gradient descent",
-               label_fn=_bool_label("lagrange")),
+               label_fn=bool_label("lagrange")),
         Choice("cql.target_gap", float, 10.0, frozenset({"cql"}), "Lagrange threshold on the conservative gap",
-               static=False, label_fn=_named("gap")),
+               static=False, label_fn=named_label("gap")),
         # --- SAC ---
         Choice("sac.backup", str, "sample", frozenset({"sac"}), "the target's next-state value: min_i Q'_i(s', a') "
                "of one a' ~ pi(s'), or the max over sac.backup_samples of them (the seed's max_target_backup)",
                values=("sample", "max"), labels={"sample": "backup=sample", "max": "backup=max"}),
         Choice("sac.backup_samples", int, 10, frozenset({"sac"}), "next actions sampled for the max backup",
-               low=1, label_fn=_named("backup_n")),
+               low=1, label_fn=named_label("backup_n")),
         Choice("sac.backup_entropy", bool, True, frozenset({"sac"}), "subtract alpha log pi(a'|s') in the target "
-               "(the soft backup; the seed's SAC: off)", static=False, label_fn=_bool_label("BE")),
+               "(the soft backup; the seed's SAC: off)", static=False, label_fn=bool_label("BE")),
         # --- CRR ---
         Choice("crr.double_q", bool, False, frozenset({"crr"}), "min of two critics for targets and advantages",
-               label_fn=_bool_label("DQ")),
+               label_fn=bool_label("DQ")),
         Choice("crr.adv_norm", bool, False, frozenset({"crr"}), "normalise the exp-advantage weights over the batch",
-               label_fn=_bool_label("AN")),
+               label_fn=bool_label("AN")),
         Choice("crr.adv", str, "mean", frozenset({"crr"}), "baseline of the advantage: mean or max over sampled actions",
-               values=("mean", "max"), label_fn=_named("adv")),
+               values=("mean", "max"), label_fn=named_label("adv")),
         Choice("crr.weight", str, "exp", frozenset({"crr"}), "policy weight: exp(A / beta) clipped, or binary 1[A > 0]",
                values=("exp", "binary"), label_fn=str),
         Choice("crr.beta", float, 1.0, frozenset({"crr"}), "temperature of exp(A / beta)",
-               low=0.0, open_low=True, static=False, label_fn=_named("beta")),
+               low=0.0, open_low=True, static=False, label_fn=named_label("beta")),
         Choice("crr.weight_clip", float, 20.0, frozenset({"crr"}), "upper clip of exp(A / beta)",
-               low=0.0, open_low=True, static=False, label_fn=_named("clip")),
+               low=0.0, open_low=True, static=False, label_fn=named_label("clip")),
         Choice("crr.n_samples", int, 50, frozenset({"crr"}), "policy samples for the advantage baseline (original CRR: 4)",
-               low=1, label_fn=_named("N")),
+               low=1, label_fn=named_label("N")),
         Choice("crr.critic_loss", str, "mse", frozenset({"crr"}), "the critics' regression on the TD error: mse, "
                "or the expectile loss with crr.critic_expectile (the seed's code)", values=("mse", "expectile"),
                labels={"mse": "Q-mse", "expectile": "Q-expectile"}),
         Choice("crr.critic_expectile", float, 0.3, frozenset({"crr"}), "expectile tau of the TD target Q "
                "regresses to: weight tau where Q < y, 1 - tau where Q > y; the seed's exp_tau 0.7, which "
                "weights Q > y by 0.7, is tau = 0.3 (a pessimistic Q)", low=0.0, high=1.0, open_low=True,
-               open_high=True, static=False, label_fn=_named("Qexp")),
+               open_high=True, static=False, label_fn=named_label("Qexp")),
         # --- IQL ---
         Choice("iql.expectile", float, 0.7, frozenset({"iql"}), "expectile tau of the value loss",
-               low=0.5, high=1.0, open_high=True, static=False, label_fn=_named("exp")),
+               low=0.5, high=1.0, open_high=True, static=False, label_fn=named_label("exp")),
         Choice("iql.temperature", float, 3.0, frozenset({"iql"}), "inverse temperature of the AWR weights exp(beta * A)",
-               low=0.0, static=False, label_fn=_named("temp")),
+               low=0.0, static=False, label_fn=named_label("temp")),
         Choice("iql.weight_clip", float, 100.0, frozenset({"iql"}), "upper clip of the AWR weights",
-               low=0.0, open_low=True, static=False, label_fn=_named("clip")),
+               low=0.0, open_low=True, static=False, label_fn=named_label("clip")),
         Choice("iql.joint", bool, True, frozenset({"iql"}), "train Q, V and the policy together; false: critics first, then the policy on frozen critics",
-               label_fn=_bool_label("JNT")),
+               label_fn=bool_label("JNT")),
         Choice("iql.critic_fraction", float, 0.5, frozenset({"iql"}), "non-joint only: share of train.steps spent on "
                "the critics, the rest on the policy (the seed: 1M + 1M steps, i.e. 0.5 of train.steps 2M)",
-               low=0.0, high=1.0, open_low=True, open_high=True, static=False, label_fn=_named("critic_frac")),
+               low=0.0, high=1.0, open_low=True, open_high=True, static=False, label_fn=named_label("critic_frac")),
         # --- OnestepRL ---
         Choice("onestep.beta_fraction", float, 0.3, frozenset({"onestep"}), "share of train.steps fitting the behaviour policy",
-               low=0.0, high=1.0, open_low=True, open_high=True, static=False, label_fn=_named("beta_frac")),
+               low=0.0, high=1.0, open_low=True, open_high=True, static=False, label_fn=named_label("beta_frac")),
         Choice("onestep.q_fraction", float, 0.3, frozenset({"onestep"}), "share of train.steps fitting Q of the behaviour policy (SARSA); the AWR phase gets the rest",
-               low=0.0, high=1.0, open_low=True, open_high=True, static=False, label_fn=_named("q_frac")),
+               low=0.0, high=1.0, open_low=True, open_high=True, static=False, label_fn=named_label("q_frac")),
         Choice("onestep.temperature", float, 1.0, frozenset({"onestep"}), "inverse temperature of the AWR weights",
-               low=0.0, static=False, label_fn=_named("temp")),
+               low=0.0, static=False, label_fn=named_label("temp")),
         Choice("onestep.weight_clip", float, 100.0, frozenset({"onestep"}), "upper clip of the AWR weights",
-               low=0.0, open_low=True, static=False, label_fn=_named("clip")),
+               low=0.0, open_low=True, static=False, label_fn=named_label("clip")),
         Choice("onestep.n_samples", int, 10, frozenset({"onestep"}), "behaviour samples for the baseline mean Q",
-               low=1, label_fn=_named("N")),
+               low=1, label_fn=named_label("N")),
         # --- MuZero Unplugged (agents/muzero.py) ---
         Choice("muzero.n_samples", int, 20, frozenset({"muzero"}), "actions sampled from the policy at every node the search expands (Sampled MuZero's N)",
-               low=1, label_fn=_named("N")),
+               low=1, label_fn=named_label("N")),
         Choice("muzero.simulations", int, 50, frozenset({"muzero"}), "search simulations per search, in Reanalyse and in acting (Sampled MuZero's control budget)",
-               low=1, label_fn=_named("sims")),
+               low=1, label_fn=named_label("sims")),
         Choice("muzero.search", str, "mcts", frozenset({"muzero"}), "search over the samples: MuZero's pUCT tree search, or Gumbel MuZero's",
                values=("mcts", "gumbel"), labels={"mcts": "MCTS", "gumbel": "Gumbel"}),
         Choice("muzero.unroll", int, 5, frozenset({"muzero"}), "model unroll length K during training",
-               low=1, label_fn=_named("K")),
+               low=1, label_fn=named_label("K")),
         Choice("muzero.td_steps", int, 10, frozenset({"muzero"}), "n of the n-step value target (MuZero's Atari n)",
-               low=1, label_fn=_named("n")),
+               low=1, label_fn=named_label("n")),
         Choice("muzero.value_head", str, "categorical", frozenset({"muzero"}), "value and reward heads: categorical over the transformed scalar (MuZero), or scalar",
                values=("categorical", "scalar"), labels={"categorical": "categorical", "scalar": "scalar"}),
         Choice("muzero.support", int, 50, frozenset({"muzero"}), "categorical heads' support -S..S of the transformed value, 2S + 1 bins (MuZero: 300; 50 covers |value| <= ~2,500)",
-               low=1, label_fn=_named("support")),
+               low=1, label_fn=named_label("support")),
         Choice("muzero.value_loss_weight", float, 0.25, frozenset({"muzero"}), "weight of the value loss (MuZero's 0.25 on reanalysed targets)",
-               low=0.0, open_low=True, static=False, label_fn=_named("c_v")),
+               low=0.0, open_low=True, static=False, label_fn=named_label("c_v")),
         Choice("muzero.target_period", int, 100, frozenset({"muzero"}), "steps between copies of the online network into the target network",
-               low=1, static=False, label_fn=_named("target_every")),
+               low=1, static=False, label_fn=named_label("target_every")),
         Choice("muzero.act", str, "search", frozenset({"muzero"}), "evaluation actions: the search's chosen sample, or the policy's mode without search",
                values=("search", "policy"), labels={"search": "act-search", "policy": "act-policy"}),
     ]
 }
 PENDING_CHOICES = {key: c for key, c in CHOICES.items() if not c.agents & _ALL}
 CHOICES = {key: c for key, c in CHOICES.items() if c.agents & _ALL}
-
-
-@dataclass(frozen=True)
-class Preset:
-    name: str
-    algo: str
-    overrides: Mapping[str, Any]
-    help: str
-
-
-# Where the paper's text speaks the presets follow it, elsewhere the seed's code (sail-sg/offbench); every
-# choice of a preset, the text or code it comes from and each place they part is in docs/FIDELITY.md.
-_SEED_LOG_STD = {"policy_log_std_affine": True, "policy_log_std_offset": -1.0}  # learned m, o; std ~0.37
-_IQL = {"init": "ort-1.41", "reward_norm": "d4rl", "state_dependent_std": False, "tanh_squash": False,
-        "policy_lr_schedule": "cosine"}
-_CRR = {"policy_lr": 1e-4, "crr.critic_loss": "expectile", "crr.critic_expectile": 0.3, **_SEED_LOG_STD}
-# The seed's OnestepRL: behaviour 0.5M, SARSA 2M, policy 0.3M steps; here the same shares of train.steps
-# (exactly the seed's with train.steps 2.8M; `ablate plan` prints each phase's steps).
-ONESTEP_SEED_STEPS = (500_000, 2_000_000, 300_000)
-
-PRESETS: dict[str, Preset] = {
-    p.name: p
-    for p in [
-        Preset("bc", "bc", {"policy_lr": 1e-4, "batch_size": 512, **_SEED_LOG_STD},
-               "behaviour cloning, MSE of a reparameterised sample"),
-        Preset("bc_10", "bc", {"policy_lr": 1e-4, "batch_size": 512, **_SEED_LOG_STD, "bc.fraction": 0.1},
-               "BC on the top 10% of episodes by return (the paper's text; bc.top: transitions is the seed's)"),
-        Preset("td3_bc", "td3_bc", {"activation": "elu", "policy_activation": "relu"},
-               "TD3+BC (Fujimoto & Gu 2021) as the seed ran it: elu critics, relu actor, no state normalisation"),
-        Preset("sac", "sac", {"policy_lr": 1e-4, "layer_norm": "critic", "activation": "elu",
-                              "policy_activation": "relu", "reward_norm": "d4rl", "sac.backup": "max",
-                              "sac.backup_samples": 10, "sac.backup_entropy": False, **_SEED_LOG_STD},
-               "the seed's SAC: automatic entropy, LayerNorm elu critics, max backup over 10 actions without entropy"),
-        Preset("cql", "cql", {"policy_lr": 3e-4, "cql.n_actions": 10, "activation": "relu", **_SEED_LOG_STD},
-               "CQL as the paper describes its official implementation: a=10, policy lr 3e-4, relu"),
-        Preset("cql_plus", "cql", {"policy_lr": 1e-4, "cql.n_actions": 50, "activation": "elu", **_SEED_LOG_STD},
-               "CQL+: 50 sampled actions, policy lr 1e-4, elu in every network (the paper's text)"),
-        Preset("crr", "crr", {**_CRR, "crr.double_q": False, "layer_norm": False}, "CRR: one critic, no LayerNorm"),
-        Preset("crr_plus", "crr", {**_CRR, "crr.double_q": True, "layer_norm": True},
-               "CRR+: double-Q and LayerNorm; critics on the seed's expectile TD loss"),
-        Preset("iql", "iql", _IQL, "IQL as officially released (joint training)"),
-        Preset("iql_nonjoint", "iql", {**_IQL, "iql.joint": False, "iql.critic_fraction": 0.5},
-               "IQL as its paper describes: critics for half of train.steps, then the policy (the seed: 1M + 1M)"),
-        Preset("onestep", "onestep", {"init": "ort-0.01", "hidden_dims": [1024, 1024], "batch_size": 512,
-                                      "policy_lr": 1e-4, "lr": 1e-4, "policy_lr_schedule": "cosine",
-                                      "tanh_squash": False, "state_dependent_std": False,
-                                      "policy_log_std_max": 0.0,
-                                      "onestep.beta_fraction": ONESTEP_SEED_STEPS[0] / sum(ONESTEP_SEED_STEPS),
-                                      "onestep.q_fraction": ONESTEP_SEED_STEPS[1] / sum(ONESTEP_SEED_STEPS)},
-               "OnestepRL: behaviour policy, SARSA Q, one AWR step, phases in the seed's 0.5 : 2 : 0.3 shares"),
-        Preset("muzero", "muzero", {}, "MuZero Unplugged: Reanalyse with Sampled MuZero's search (N = 20, 50 simulations)"),
-    ]
-}
-PENDING_PRESETS = {name: p for name, p in PRESETS.items() if p.algo not in ALGOS}
-PRESETS = {name: p for name, p in PRESETS.items() if p.algo in ALGOS}
 
 
 def choices_for(algo: str) -> dict[str, Choice]:
@@ -416,17 +226,6 @@ def canonical_key(algo: str, key: str) -> str:
     everything = list(CHOICES) + [c.short for c in CHOICES.values()]
     raise ChoiceError(f"unknown choice {key!r}{did_you_mean(key, everything)}")
 
-
-def preset(name: str) -> Preset:
-    if name not in PRESETS:
-        raise ChoiceError(f"unknown preset {name!r}{did_you_mean(name, PRESETS)}")
-    return PRESETS[name]
-
-
-def resolve(preset_name: str, overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """A job's complete configuration: {'algo': ..., every applicable choice: value}."""
-    base = preset(preset_name)
-    return resolve_algo(base.algo, {**base.overrides, **(overrides or {})})
 
 
 def resolve_algo(algo: str, values: Mapping[str, Any]) -> dict[str, Any]:
@@ -478,49 +277,6 @@ _CONSTRAINTS: dict[str, tuple[Callable[[Mapping[str, Any]], None], ...]] = {
     "muzero": (_muzero_layer_norm_is_on_or_off,),
 }
 
-
-def phase_steps(config: Mapping[str, Any], total_steps: int) -> tuple[tuple[str, int], ...] | None:
-    """The gradient steps of each phase of a run of total_steps, in order, split exactly as the agent splits
-    them (agents.iql.phase_boundary: round(float32(fraction) * float32(total_steps))); None for an algorithm
-    trained in one phase. IQL non-joint: critics, policy; OnestepRL: behaviour, SARSA, AWR."""
-    if config["algo"] == "iql" and not config["iql.joint"]:
-        critics = min(_boundary(config["iql.critic_fraction"], total_steps), total_steps)
-        return (("critics", critics), ("policy", total_steps - critics))
-    if config["algo"] == "onestep":
-        behaviour, sarsa = config["onestep.beta_fraction"], config["onestep.q_fraction"]
-        first = min(_boundary(behaviour, total_steps), total_steps)
-        second = min(_boundary(_float32(_float32(behaviour) + _float32(sarsa)), total_steps), total_steps)
-        return (("behaviour", first), ("SARSA", max(second - first, 0)), ("AWR", total_steps - max(first, second)))
-    return None
-
-
-def check_phase_layout(config: Mapping[str, Any], steps: int, eval_every: int, running_window: int) -> None:
-    """ChoiceError, with the numbers, when the phases do not fit a run of `steps`: a phase gets no step, or
-    the last phase (the policy the scores are of) spans fewer evaluations than the running window L, so
-    that the running score would average the policy of an earlier phase."""
-    layout = phase_steps(config, steps)
-    if layout is None:
-        return
-    shown = " + ".join(f"{name} {n:,}" for name, n in layout)
-    what = f"{config['algo']} phases {shown} of train.steps {steps:,}"
-    for name, n in layout:
-        if n < 1:
-            raise ChoiceError(f"{what}: the {name} phase gets no step; raise train.steps or its share")
-    name, last = layout[-1]
-    evaluations = steps // eval_every - (steps - last) // eval_every
-    if evaluations < running_window:
-        raise ChoiceError(f"{what}: the {name} phase spans {evaluations} evaluation{'' if evaluations == 1 else 's'} (eval_every "
-                          f"{eval_every:,}), fewer than running_window {running_window}, so the running score "
-                          f"would average an earlier phase's policy; raise train.steps or the {name} share")
-
-
-def _boundary(fraction: float, total_steps: int) -> int:
-    return round(_float32(_float32(fraction) * _float32(total_steps)))
-
-
-def _float32(value: float) -> float:
-    """value rounded to float32, as the agents' traced arithmetic rounds it."""
-    return struct.unpack("f", struct.pack("f", value))[0]
 
 
 def agent_choices(algo: str) -> dict[str, Choice]:

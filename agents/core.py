@@ -156,7 +156,7 @@ class Agent:
 
 
 def make_agent(config: Mapping[str, Any], obs_dim: int, act_dim: int) -> Agent:
-    """The Agent of a resolved configuration (agents.choices.resolve); keys that are not choices are ignored.
+    """The Agent of a resolved configuration (agents.presets.resolve); keys that are not choices are ignored.
 
     Memoised on the static choices and the dimensions: configurations that differ only in numbers get the
     same object and share every compilation.

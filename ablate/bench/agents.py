@@ -263,7 +263,7 @@ def _prepare_agent(preset: str, data, roof: float, quick: bool, n_steps: int | N
     import jax
 
     from agents import hyperparameters, make_agent
-    from agents.choices import resolve
+    from agents.presets import resolve
 
     config = resolve(preset, {"batch_size": BATCH, "hidden_dims": [256, 256]})
     agent = make_agent(config, OBS_DIM, ACT_DIM)

@@ -69,7 +69,7 @@ def _measure_eval(episodes: int, repeats: int, async_dispatch: bool) -> dict[str
 
     import agents
     from ablate.envs import Evaluator
-    from agents.choices import resolve
+    from agents.presets import resolve
 
     config = resolve("sac")
     agent = agents.make_agent(config, 17, 6)

@@ -79,7 +79,7 @@ def packed_rows(preset: str, data, ks, n_steps: int, repeats: int, device: str =
 
     from ablate.bench.agents import ACT_DIM, BATCH, OBS_DIM, _best_of_each
     from agents import hyperparameters, make_agent
-    from agents.choices import resolve
+    from agents.presets import resolve
 
     config = resolve(preset, {"batch_size": BATCH, "hidden_dims": [256, 256], **(overrides or {})})
     agent = make_agent(config, OBS_DIM, ACT_DIM)
@@ -114,7 +114,7 @@ def _million_steps(quick: bool) -> list[tuple]:
 
     from ablate.bench.agents import ACT_DIM, BATCH, DATASET_SIZE, OBS_DIM, random_data
     from agents import hyperparameters, make_agent
-    from agents.choices import resolve
+    from agents.presets import resolve
 
     config = resolve("iql", {"batch_size": BATCH, "hidden_dims": [256, 256]})
     agent = make_agent(config, OBS_DIM, ACT_DIM)

@@ -58,7 +58,7 @@ def _write_dataset(path: Path, transitions: int) -> None:
 
 
 def _sweep_text(name: str, dataset: Path, seeds: int, steps: int, eval_every: int, quick: bool) -> str:
-    from agents.choices import preset
+    from agents.presets import preset
 
     baseline = f"{{preset: {PRESET}, hidden_dims: [64, 64]}}" if quick else PRESET
     return (f"name: {name}\nalgo: {preset(PRESET).algo}\nbaseline: {baseline}\n"
@@ -81,7 +81,7 @@ def _reference(dataset: str, steps: int, chunk: int, quick: bool) -> list[float]
 
     from ablate.data import load_dataset
     from agents import hyperparameters, make_agent
-    from agents.choices import resolve
+    from agents.presets import resolve
 
     config = resolve(PRESET, {"hidden_dims": [64, 64]} if quick else None)
     data = load_dataset(dataset)

@@ -87,7 +87,8 @@ def generator_for(task: DatasetName, overrides: Mapping[str, Any] | None = None)
 
 def check_generator(values: Mapping[str, Any]) -> dict[str, Any]:
     """GeneratorConfig overrides checked by name and type; UserError('<key>: why') for the first bad one."""
-    from agents.choices import ChoiceError, resolve
+    from agents.choices import ChoiceError
+    from agents.presets import resolve
     from hints import did_you_mean
 
     defaults = {f.name: f.default_factory() if f.default is MISSING else f.default for f in fields(GeneratorConfig)}
@@ -206,7 +207,7 @@ class _Generated:
 
     def __init__(self, task: DatasetName, seed: int, generator: GeneratorConfig, progress: Progress,
                  force: bool, log: Callable[[str], None]):
-        from agents.choices import resolve
+        from agents.presets import resolve
 
         self.task, self.seed, self.generator = task, seed, generator
         self.env_id = local.made_env_id(task)

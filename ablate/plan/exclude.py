@@ -15,7 +15,8 @@ from typing import TYPE_CHECKING, Any
 from ablate.data.names import parse as parse_dataset
 from ablate.plan.source import Path, Source
 from ablate.plan.variant import Variant
-from agents.choices import ALGOS, CHOICES, PRESETS, ChoiceError, canonical_key
+from agents.choices import ALGOS, CHOICES, ChoiceError, canonical_key
+from agents.presets import PRESETS
 from hints import did_you_mean
 
 if TYPE_CHECKING:

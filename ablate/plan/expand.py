@@ -26,17 +26,15 @@ from ablate.plan.variant import Variant
 from agents.choices import (
     ALGOS,
     CHOICES,
-    PENDING_PRESETS,
-    PRESETS,
     REGISTERED_ALGOS,
     ChoiceError,
     canonical_key,
-    check_phase_layout,
     check_rules,
     format_number,
-    phase_steps,
     resolve_algo,
 )
+from agents.phases import check_phase_layout, phase_steps
+from agents.presets import PENDING_PRESETS, PRESETS
 from hints import did_you_mean
 
 MAX_LABEL = 80

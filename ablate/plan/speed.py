@@ -18,7 +18,8 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from agents.choices import resolve, split
+from agents.choices import split
+from agents.presets import resolve
 
 OVERHEAD_SECONDS = 1.0e-3
 # `ablate bench agents`, 2-core VM, December 2026. muzero: 0.183 steps/s measured beside IQL's 121.6 on another

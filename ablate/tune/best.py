@@ -22,7 +22,7 @@ from ablate.errors import UserError
 from ablate.plan.summary import value_text
 from ablate.tune import trials as trial_jobs
 from ablate.tune.spec import Tune
-from agents.choices import resolve
+from agents.presets import resolve
 from db import Store
 
 

@@ -6,8 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from agents import Batch, hyperparameters, make_agent
-from agents.choices import resolve
 from agents.optim import adam
+from agents.presets import resolve
 
 OBS, ACT, B = 3, 2, 5
 SHAPE = {"hidden_dims": [4, 3], "batch_size": B}

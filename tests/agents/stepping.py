@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from agents import Batch, hyperparameters, make_agent
-from agents.choices import resolve
+from agents.presets import resolve
 from agents.train import sample_batch
 
 OBS, ACT = 5, 2

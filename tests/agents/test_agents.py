@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from agents import AgentError, Batch, hyperparameters, make_agent
-from agents.choices import resolve
+from agents.presets import resolve
 from agents.train import sample_batch
 
 OBS, ACT = 5, 2

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from fixed_states import agent_and_state, fresh, target
 
-from agents.choices import CHOICES, resolve
+from agents.choices import CHOICES
+from agents.presets import resolve
 
 REPLACED = dict(policy=fresh("policy"), critic=fresh("critic"), target_critic=target("target_critic"))
 CRR = dict(REPLACED, target_policy=target("target_policy"))

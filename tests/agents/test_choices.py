@@ -1,25 +1,23 @@
-"""The choice registry and presets: complete, consistent, and the presets the paper describes."""
+"""The choice registry: complete, consistent, labelled as in the paper (the presets: test_presets.py)."""
 
 import ast
 from pathlib import Path
 
 import pytest
 
+from agents import choice_type, phases, presets
 from agents import choices as registry
 from agents.choices import (
     ALGOS,
     CHOICES,
-    PRESETS,
     ChoiceError,
     canonical_key,
     choices_for,
     format_number,
     label,
-    preset,
-    resolve,
-    resolve_algo,
     split,
 )
+from agents.presets import PRESETS, resolve
 from hints import did_you_mean
 
 REQUIRED = [
@@ -42,7 +40,7 @@ def test_the_registry_lists_exactly_the_algorithms_that_have_an_agent():
     assert set(ALGOS) == set(BUILDERS)
     assert set(registry.REGISTERED_ALGOS) >= set(ALGOS)
     waiting = set(registry.REGISTERED_ALGOS) - set(ALGOS)
-    assert {p.algo for p in registry.PENDING_PRESETS.values()} <= waiting
+    assert {p.algo for p in presets.PENDING_PRESETS.values()} <= waiting
     assert all(c.agents <= waiting for c in registry.PENDING_CHOICES.values())
     assert {p.algo for p in PRESETS.values()} <= set(ALGOS)
     for algo in waiting:
@@ -50,8 +48,9 @@ def test_the_registry_lists_exactly_the_algorithms_that_have_an_agent():
             choices_for(algo)
 
 
-def test_the_registry_imports_no_jax_so_the_planner_can_read_it_cheaply():
-    tree = ast.parse(Path(registry.__file__).read_text())
+@pytest.mark.parametrize("module", [registry, choice_type, presets, phases], ids=lambda m: m.__name__)
+def test_the_registry_imports_no_jax_so_the_planner_can_read_it_cheaply(module):
+    tree = ast.parse(Path(module.__file__).read_text())
     imported = {alias.name.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.Import)
                 for alias in node.names}
     imported |= {node.module.split(".")[0] for node in ast.walk(tree)
@@ -137,93 +136,6 @@ def test_short_keys_resolve_for_their_algorithm_only():
         canonical_key("bc", "discount")
     with pytest.raises(ChoiceError, match=r"unknown algorithm 'crrr' \(did you mean 'crr'\?\)"):
         canonical_key("crrr", "lr")
-
-
-def test_every_algorithm_has_a_preset_of_its_own_name():
-    for algo in ALGOS:
-        assert PRESETS[algo].algo == algo
-
-
-@pytest.mark.parametrize("name", sorted(PRESETS))
-def test_every_preset_resolves_to_a_complete_configuration(name):
-    config = resolve(name)
-    algo = PRESETS[name].algo
-    assert config["algo"] == algo
-    assert set(config) == {"algo", *choices_for(algo)}
-    for key, value in PRESETS[name].overrides.items():
-        assert config[canonical_key(algo, key)] == value
-
-
-def _differences(a: str, b: str) -> dict:
-    left, right = resolve(a), resolve(b)
-    return {key: (left[key], right[key]) for key in left if left[key] != right[key]}
-
-
-def test_crr_plus_is_crr_with_double_q_and_layer_norm():
-    assert _differences("crr", "crr_plus") == {"crr.double_q": (False, True), "layer_norm": (False, True)}
-    plus = resolve("crr_plus")
-    assert plus["policy_lr"] == 1e-4 and plus["tanh_squash"] and plus["state_dependent_std"]
-    # the seed's code, where the paper is silent: an expectile TD loss (exp_tau 0.7 on Q - y) and the
-    # learned log-std multiplier and offset of -1
-    assert plus["crr.critic_loss"] == "expectile" and plus["crr.critic_expectile"] == 0.3
-    assert plus["policy_log_std_affine"] is True and plus["policy_log_std_offset"] == -1.0
-
-
-def test_cql_plus_is_cql_with_50_actions_policy_lr_1e4_and_elu():
-    # the paper: "the official implementation of CQL adopts a=10, a policy learning rate of 3e-4, and relu"
-    assert _differences("cql", "cql_plus") == {
-        "cql.n_actions": (10, 50), "policy_lr": (3e-4, 1e-4), "activation": ("relu", "elu")}
-    assert resolve("cql_plus")["policy_activation"] == "same"  # elu in every network: the paper over the seed
-
-
-def test_sac_preset_is_the_seeds_sac():
-    config = resolve("sac")
-    assert config["sac.backup"] == "max" and config["sac.backup_samples"] == 10
-    assert config["sac.backup_entropy"] is False and config["reward_norm"] == "d4rl"
-    assert config["activation"] == "elu" and config["policy_activation"] == "relu"
-    assert config["layer_norm"] == "critic" and config["policy_lr"] == 1e-4
-
-
-def test_iql_preset_is_the_official_release():
-    config = resolve("iql")
-    assert config["iql.expectile"] == 0.7 and config["iql.temperature"] == 3.0
-    assert config["iql.weight_clip"] == 100.0 and config["iql.joint"] is True
-    assert config["init"] == "ort-1.41" and config["reward_norm"] == "d4rl"
-    assert config["state_dependent_std"] is False and config["tanh_squash"] is False
-    assert config["policy_lr"] == 3e-4 and config["policy_lr_schedule"] == "cosine"
-    assert config["policy_log_std_affine"] is False and config["policy_log_std_offset"] == 0.0
-    assert _differences("iql", "iql_nonjoint") == {"iql.joint": (True, False)}
-
-
-def test_onestep_preset_is_the_seeds_onestep():
-    config = resolve("onestep")
-    assert config["init"] == "ort-0.01" and config["hidden_dims"] == [1024, 1024] and config["batch_size"] == 512
-    assert config["tanh_squash"] is False and config["state_dependent_std"] is False
-    assert config["policy_log_std_max"] == 0.0 and config["policy_lr_schedule"] == "cosine"
-    assert registry.phase_steps(config, 2_800_000) == (("behaviour", 500_000), ("SARSA", 2_000_000),
-                                                       ("AWR", 300_000))
-
-
-def test_bc_10_keeps_the_top_tenth():
-    assert _differences("bc", "bc_10") == {"bc.fraction": (1.0, 0.1)}
-    assert resolve("bc")["batch_size"] == 512
-    assert resolve("bc_10")["bc.top"] == "episodes"  # the paper's text; the seed's code counts transitions
-
-
-def test_td3_bc_preset_is_the_seeds():
-    config = resolve("td3_bc")
-    assert config["activation"] == "elu" and config["policy_activation"] == "relu"
-    assert config["obs_norm"] is False and config["td3_bc.alpha"] == 2.5
-
-
-def test_resolve_overrides_win_and_are_checked():
-    assert resolve("crr_plus", {"double_q": False})["crr.double_q"] is False
-    with pytest.raises(ChoiceError, match="does not apply to crr"):
-        resolve("crr_plus", {"expectile": 0.9})
-    with pytest.raises(ChoiceError, match=r"unknown preset 'crr_pluss' \(did you mean 'crr_plus'\?\)"):
-        preset("crr_pluss")
-    with pytest.raises(ChoiceError, match="must be"):
-        resolve_algo("iql", {"expectile": 2.0})
 
 
 def test_split_separates_what_compiles_from_what_is_fed_in():

@@ -10,8 +10,8 @@ import pytest
 from stepping import ACT, OBS, SMALL, assert_trees_close, dataset
 
 from agents import cpu, cql, crr, hyperparameters
-from agents.choices import resolve
 from agents.networks import Critic, NetSpec, critic_ensemble, net_spec
+from agents.presets import resolve
 from agents.train import sample_batch
 
 

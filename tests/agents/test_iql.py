@@ -10,8 +10,8 @@ import pytest
 from stepping import SMALL, agent_and_state, assert_chunk_equals_steps, dataset, same, step_by_step
 
 from agents import iql
-from agents.choices import resolve
 from agents.networks import Critic, critic_ensemble, net_spec
+from agents.presets import resolve
 from agents.train import sample_batch
 from agents.types import Phases
 

@@ -8,7 +8,7 @@ import pytest
 from offline_pendulum import HORIZON, evaluate
 
 from agents import Batch, hyperparameters, make_agent
-from agents.choices import resolve
+from agents.presets import resolve
 
 SMALL = {"hidden_dims": [64, 64], "batch_size": 256}
 

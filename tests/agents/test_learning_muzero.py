@@ -11,7 +11,7 @@ import pytest
 from offline_pendulum import evaluate
 
 from agents import Batch, Episodes, hyperparameters, make_agent
-from agents.choices import resolve
+from agents.presets import resolve
 
 
 def pendulum_episodes(data) -> Episodes:

@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 
 from agents import Batch, Episodes, hyperparameters, make_agent
-from agents.choices import ChoiceError, resolve
+from agents.choices import ChoiceError
 from agents.muzero import model_of, reanalyse
 from agents.muzero_model import Head, inverse_value_transform, two_hot, value_transform
+from agents.presets import resolve
 from agents.search import make_search
 
 OBS, ACT = 3, 2

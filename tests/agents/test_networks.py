@@ -8,7 +8,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from agents.choices import resolve
 from agents.networks import (
     LOG_STD_MAX,
     LOG_STD_MIN,
@@ -22,6 +21,7 @@ from agents.networks import (
     member,
     net_spec,
 )
+from agents.presets import resolve
 
 OBS, ACT = 17, 6
 

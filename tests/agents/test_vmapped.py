@@ -7,7 +7,7 @@ import pytest
 from test_agents import OBS, SMALL, assert_trees_close, dataset
 
 from agents import AgentError, hyperparameters, make_agent
-from agents.choices import resolve
+from agents.presets import resolve
 
 
 @pytest.mark.parametrize("preset, numbers", [

@@ -113,7 +113,7 @@ def test_evaluation_rows_give_1000_step_episodes_per_second_of_each_agent():
 
     from ablate.bench.agents import EVAL_ENVS, _PreparedAgent, as_episodes, eval_rows, random_data
     from agents import hyperparameters, make_agent
-    from agents.choices import resolve
+    from agents.presets import resolve
 
     config = resolve("bc", {"hidden_dims": [16], "batch_size": 32})
     agent = make_agent(config, 17, 6)

@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 
 from ablate.errors import UserError
 from ablate.plan import TrainSettings, build_plan, canonical_json, config_hash
-from agents.choices import choices_for, resolve
+from agents.choices import choices_for
+from agents.presets import resolve
 
 DATASET = "dmc:cartpole-swingup/medium-replay"
 TRAIN = {"steps": 1000, "eval_every": 500, "eval_episodes": 2, "running_window": 2}

@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 from ablate.errors import UserError
 from ablate.plan import build_plan
 from agents import hyperparameters, make_agent
-from agents.choices import ALGOS, CHOICES, PRESETS, choices_for, resolve_algo
+from agents.choices import ALGOS, CHOICES, choices_for, resolve_algo
+from agents.presets import PRESETS
 
 TRAIN = {"steps": 200, "eval_every": 100, "eval_episodes": 2, "running_window": 1}
 

@@ -11,7 +11,8 @@ from ablate.plan.speed import (
     Speed,
     SpeedModel,
 )
-from agents.choices import ALGOS, resolve
+from agents.choices import ALGOS
+from agents.presets import resolve
 
 
 @pytest.mark.parametrize("algo", sorted(REFERENCE_STEPS_PER_SEC))

@@ -10,7 +10,7 @@ from ablate.errors import UserError
 from ablate.pack.key import evaluation_env, pack_key
 from ablate.plan.expand import job_config
 from ablate.pool import Pool, PoolOptions
-from agents.choices import resolve
+from agents.presets import resolve
 
 TRAIN = {"steps": 1000, "eval_every": 100, "eval_episodes": 5}
 

@@ -8,7 +8,7 @@ import pytest
 from ablate.plan.expand import job_config
 from ablate.trainer import Trainer, normalises_rewards
 from agents import hyperparameters
-from agents.choices import resolve
+from agents.presets import resolve
 
 TINY = {"hidden_dims": [8, 8], "batch_size": 8}
 
