@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from ablate.cli import main
+from tests.ablate.cli.exits import exit_code
 
 SWEEP = """\
 name: t
@@ -76,15 +76,9 @@ def planned(tmp_path, monkeypatch, capsys):
     (tmp_path / "t.yaml").write_text(SWEEP)
     (tmp_path / "more.yaml").write_text(SWEEP.replace("seeds: 2", "seeds: 3"))
     url = f"sqlite:///{tmp_path / 'ablate.db'}"
-    assert run(["plan", str(tmp_path / "t.yaml"), "--db", url]) == 0
+    assert exit_code(["plan", str(tmp_path / "t.yaml"), "--db", url]) == 0
     capsys.readouterr()
     return tmp_path, url
-
-
-def run(argv) -> int:
-    with pytest.raises(SystemExit) as done:
-        main(argv)
-    return done.value.code
 
 
 @pytest.mark.parametrize("kind", list(CASES))
@@ -92,7 +86,7 @@ def test_bad_input_exits_2_with_one_line_and_leaves_the_database_unchanged(kind,
     folder, url = planned
     argv, words = CASES[kind]
     before = digest(folder)
-    assert run([part.replace("{db}", url).replace("{tmp}", str(folder)) for part in argv]) == 2
+    assert exit_code([part.replace("{db}", url).replace("{tmp}", str(folder)) for part in argv]) == 2
     out, err = capsys.readouterr()
     assert out == ""
     assert err.startswith("error: ") and err.count("\n") == 1, err

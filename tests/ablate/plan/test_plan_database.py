@@ -8,11 +8,11 @@ from pathlib import Path
 import pytest
 from sqlalchemy import text
 
-from ablate.cli import main
 from ablate.plan import build_plan, config_hash
 from ablate.plan.database import commit, job_specs, measured_speeds
 from agents.choices import ALGOS
 from db import JobFilter, open_store
+from tests.ablate.cli.exits import exit_code
 
 ROOT = Path(__file__).resolve().parents[3]
 SWEEPS = ROOT / "sweeps"
@@ -121,27 +121,22 @@ def test_speeds_are_measured_from_finished_jobs_of_the_same_structure(store):
 
 # --- through the CLI ---------------------------------------------------------------------------------------
 
-def run(argv) -> int:
-    with pytest.raises(SystemExit) as done:
-        main(argv)
-    return done.value.code
-
 
 def test_plan_prints_the_table_and_a_re_plan_finds_everything_present(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     Path("t.yaml").write_text(SWEEP)
-    assert run(["plan", "t.yaml", "--db", "sqlite:///a.db"]) == 0
+    assert exit_code(["plan", "t.yaml", "--db", "sqlite:///a.db"]) == 0
     out = capsys.readouterr().out
     assert "sweep t: 4 variants x 2 datasets x 3 seeds = 24 jobs" in out
     assert "24 new jobs, 0 already there" in out
     assert "estimated from `ablate bench agents` reference speeds" in out
     before = Path("a.db").read_bytes()
-    assert run(["plan", "t.yaml", "--db", "sqlite:///a.db"]) == 0
+    assert exit_code(["plan", "t.yaml", "--db", "sqlite:///a.db"]) == 0
     out = capsys.readouterr().out
     assert "0 new jobs, 24 already there" in out
     assert rows(Path("a.db"), "SELECT count(*) FROM jobs") == [(24,)]
     Path("t.yaml").write_text(SWEEP.replace("seeds: 3", "seeds: 4"))
-    assert run(["plan", "t.yaml", "--db", "sqlite:///a.db"]) == 0
+    assert exit_code(["plan", "t.yaml", "--db", "sqlite:///a.db"]) == 0
     assert "8 new jobs, 24 already there" in capsys.readouterr().out
     assert Path("a.db").read_bytes() != before  # the byte comparison of the refusal tests can see a change
 
@@ -149,15 +144,15 @@ def test_plan_prints_the_table_and_a_re_plan_finds_everything_present(tmp_path, 
 def test_dry_run_writes_nothing_and_creates_no_database(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     Path("t.yaml").write_text(SWEEP)
-    assert run(["plan", "t.yaml", "--db", "sqlite:///a.db", "--dry-run"]) == 0
+    assert exit_code(["plan", "t.yaml", "--db", "sqlite:///a.db", "--dry-run"]) == 0
     out = capsys.readouterr().out
     assert "24 jobs" in out and "dry run: nothing was written to sqlite:///a.db" in out
     assert not Path("a.db").exists()
-    assert run(["plan", "t.yaml", "--db", "sqlite:///a.db"]) == 0
+    assert exit_code(["plan", "t.yaml", "--db", "sqlite:///a.db"]) == 0
     Path("t.yaml").write_text(SWEEP.replace("seeds: 3", "seeds: 4"))
     capsys.readouterr()
     before = {p.name: p.read_bytes() for p in tmp_path.glob("a.db*")}
-    assert run(["plan", "t.yaml", "--db", "sqlite:///a.db", "--dry-run"]) == 0
+    assert exit_code(["plan", "t.yaml", "--db", "sqlite:///a.db", "--dry-run"]) == 0
     out = capsys.readouterr().out
     assert re.search(r"total\W+32\W+8\W+24\W", out)  # jobs, new, planned before
     assert {p.name: p.read_bytes() for p in tmp_path.glob("a.db*")} == before

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from ablate.cli import main
 from agents.choices import ALGOS, REGISTERED_ALGOS
+from tests.ablate.cli import exits
+from tests.ablate.cli.exits import exit_code
 
 GOOD = """\
 name: t
@@ -211,35 +212,25 @@ def workdir(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "sweeps").mkdir()
     (tmp_path / "sweeps" / "first.yaml").write_text(GOOD.replace("name: t", "name: first"))
-    assert run(["plan", "sweeps/first.yaml", "--db", "sqlite:///ablate.db"]) == 0
+    assert exit_code(["plan", "sweeps/first.yaml", "--db", "sqlite:///ablate.db"]) == 0
     capsys.readouterr()
     return tmp_path
 
 
-def run(argv) -> int:
-    with pytest.raises(SystemExit) as done:
-        main(argv)
-    return done.value.code
-
-
 def snapshot(folder: Path) -> dict[str, bytes]:
-    return {path.name: path.read_bytes() for path in sorted(folder.glob("ablate.db*"))}
+    return exits.snapshot(folder, "ablate.db*")
 
 
 @pytest.mark.parametrize("kind", list(CASES))
 def test_bad_input_exits_2_with_one_line_and_leaves_the_database_unchanged(kind, workdir, capsys):
     text, message = CASES[kind]
     (workdir / "sweeps" / "crr.yaml").write_text(text)
-    before = snapshot(workdir)
-    assert run(["plan", "sweeps/crr.yaml", "--db", "sqlite:///ablate.db"]) == 2
-    out, err = capsys.readouterr()
-    assert err == f"error: {message}\n"
-    assert out == ""
-    assert snapshot(workdir) == before
+    exits.assert_refused(["plan", "sweeps/crr.yaml", "--db", "sqlite:///ablate.db"], message, capsys, workdir,
+                         "ablate.db*")
 
 
 def test_a_missing_file_is_a_user_error(workdir, capsys):
-    assert run(["plan", "sweeps/nope.yaml"]) == 2
+    assert exit_code(["plan", "sweeps/nope.yaml"]) == 2
     assert capsys.readouterr().err == "error: sweeps/nope.yaml: no such file\n"
 
 
@@ -249,12 +240,12 @@ def test_a_database_of_a_newer_ablate_is_refused_unchanged(workdir, capsys):
     connection.close()
     before = snapshot(workdir)
     (workdir / "sweeps" / "crr.yaml").write_text(GOOD)
-    assert run(["plan", "sweeps/crr.yaml", "--db", "sqlite:///ablate.db"]) == 2
+    assert exit_code(["plan", "sweeps/crr.yaml", "--db", "sqlite:///ablate.db"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: database sqlite:///ablate.db is at schema revision ffffffffffff, newer than")
     assert len(err.strip().splitlines()) == 1
     assert snapshot(workdir) == before
-    assert run(["plan", "sweeps/crr.yaml", "--db", "sqlite:///ablate.db", "--dry-run"]) == 2
+    assert exit_code(["plan", "sweeps/crr.yaml", "--db", "sqlite:///ablate.db", "--dry-run"]) == 2
     assert snapshot(workdir) == before
 
 

@@ -7,7 +7,8 @@ import pytest
 
 from ablate.errors import UserError
 from ablate.tune.spec import build_tune
-from tests.ablate.plan.test_plan_errors import run
+from tests.ablate.cli import exits
+from tests.ablate.cli.exits import exit_code
 
 GOOD = """\
 study: t
@@ -105,14 +106,14 @@ def workdir(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "first.yaml").write_text("name: first\nalgo: crr\nbaseline: crr_plus\n"
                                          "datasets: [dmc:cartpole-swingup/medium]\nseeds: 1\n")
-    assert run(["plan", "first.yaml", "--db", "sqlite:///ablate.db"]) == 0
+    assert exit_code(["plan", "first.yaml", "--db", "sqlite:///ablate.db"]) == 0
     (tmp_path / "ablate.optuna.log").write_text("")
     capsys.readouterr()
     return tmp_path
 
 
 def snapshot(folder: Path) -> dict[str, bytes]:
-    return {path.name: path.read_bytes() for path in sorted(folder.glob("ablate*"))}
+    return exits.snapshot(folder, "ablate*")
 
 
 def test_the_good_file_reads_every_kind_of_entry():
@@ -132,12 +133,7 @@ def test_the_good_file_reads_every_kind_of_entry():
 def test_bad_tune_files_exit_2_with_file_line_and_field_and_write_nothing(kind, workdir, capsys):
     text, message = CASES[kind]
     (workdir / "tune.yaml").write_text(text)
-    before = snapshot(workdir)
-    assert run(["tune", "tune.yaml", "--db", "sqlite:///ablate.db"]) == 2
-    out, err = capsys.readouterr()
-    assert err == f"error: {message}\n"
-    assert out == ""
-    assert snapshot(workdir) == before
+    exits.assert_refused(["tune", "tune.yaml", "--db", "sqlite:///ablate.db"], message, capsys, workdir, "ablate*")
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -150,14 +146,14 @@ def test_bad_tune_files_exit_2_with_file_line_and_field_and_write_nothing(kind, 
 def test_bad_arguments_exit_2_and_write_nothing(argv, message, workdir, capsys):
     (workdir / "tune.yaml").write_text(GOOD)
     before = snapshot(workdir)
-    assert run(["tune", "tune.yaml", "--db", "sqlite:///ablate.db", *argv]) == 2
+    assert exit_code(["tune", "tune.yaml", "--db", "sqlite:///ablate.db", *argv]) == 2
     assert message in capsys.readouterr().err
     assert snapshot(workdir) == before
 
 
 def test_a_study_may_not_take_the_name_of_a_planned_sweep(workdir, capsys):
     (workdir / "tune.yaml").write_text(edit("study: t", "study: first"))
-    assert run(["tune", "tune.yaml", "--db", "sqlite:///ablate.db"]) == 2
+    assert exit_code(["tune", "tune.yaml", "--db", "sqlite:///ablate.db"]) == 2
     assert ("a sweep named 'first' is already in the database (planned from a sweep file); give the study another "
             "name") in capsys.readouterr().err
 
