@@ -227,12 +227,13 @@ def canonical_key(algo: str, key: str) -> str:
     raise ChoiceError(f"unknown choice {key!r}{did_you_mean(key, everything)}")
 
 
-
 def resolve_algo(algo: str, values: Mapping[str, Any]) -> dict[str, Any]:
+    """A job's complete configuration, {'algo': ..., every applicable choice: value}: the registry's defaults
+    with `values` (keys as a sweep may write them) over them, each checked, and the cross-field rules."""
     applicable = choices_for(algo)
     config: dict[str, Any] = {"algo": algo}
     for key, choice in applicable.items():
-        config[key] = list(choice.default) if isinstance(choice.default, list) else choice.default
+        config[key] = _default(choice)
     for key, value in values.items():
         full = canonical_key(algo, key)
         config[full] = applicable[full].check(value)
@@ -247,8 +248,13 @@ def with_defaults(config: Mapping[str, Any]) -> dict[str, Any]:
     completed = dict(config)
     for key, choice in choices_for(config["algo"]).items():
         if key not in completed:
-            completed[key] = list(choice.default) if isinstance(choice.default, list) else choice.default
+            completed[key] = _default(choice)
     return completed
+
+
+def _default(choice: Choice) -> Any:
+    """The choice's default, a fresh list where it is one (a configuration may be edited in place)."""
+    return list(choice.default) if isinstance(choice.default, list) else choice.default
 
 
 def check_rules(config: Mapping[str, Any]) -> None:
@@ -276,7 +282,6 @@ _CONSTRAINTS: dict[str, tuple[Callable[[Mapping[str, Any]], None], ...]] = {
     "onestep": (_onestep_leaves_an_awr_phase,),
     "muzero": (_muzero_layer_norm_is_on_or_off,),
 }
-
 
 
 def agent_choices(algo: str) -> dict[str, Choice]:

@@ -8,7 +8,7 @@ import struct
 from collections.abc import Mapping
 from typing import Any
 
-from agents.choices import ChoiceError
+from agents.choice_type import ChoiceError
 
 
 def phase_steps(config: Mapping[str, Any], total_steps: int) -> tuple[tuple[str, int], ...] | None:
