@@ -84,4 +84,8 @@ def time_repeated(fn: Callable[[], object], repeats: int = 5, warmup: int = 1) -
 
 def figure(bench: str, name: str, value: float, unit: str, goal: str = "",
            low: float | None = None, high: float | None = None) -> Figure:
-    return Figure(bench, name, float(value), unit, goal, meets(value, goal), low, high)
+    """A Figure of plain Python numbers: a suite may hand in numpy or JAX scalars (whose comparisons give
+    numpy bools, which json cannot write)."""
+    value = float(value)
+    return Figure(bench, name, value, unit, goal, meets(value, goal),
+                  None if low is None else float(low), None if high is None else float(high))

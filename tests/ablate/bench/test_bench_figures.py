@@ -34,6 +34,17 @@ def test_figure_judges_its_goal_and_its_json_says_pass():
     assert figure("agents", "info", 3, "s").passed is None
 
 
+def test_a_figure_of_numpy_scalars_is_written_as_json():
+    """A suite's rows may hold numpy scalars; their comparison is a numpy bool, which json cannot write
+    (an `ablate bench agents --json` run lost every figure to it after 19 minutes)."""
+    import numpy as np
+
+    fig = figure("agents", "td3_bc.roofline_share", np.float32(0.8), "", ">= 0.75", low=np.float64(0.7),
+                 high=np.float32(0.8))
+    row = json.loads(json.dumps(fig.as_json()))
+    assert row["pass"] is True and row["value"] == pytest.approx(0.8) and row["low"] == pytest.approx(0.7)
+
+
 def test_time_repeated_discards_the_warmup_and_reports_median_min_max(monkeypatch):
     import ablate.bench as bench
 
