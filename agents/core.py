@@ -17,7 +17,7 @@ import jax.numpy as jnp
 
 from agents import bc, cql, crr, flops, iql, muzero, onestep, sac, td3_bc
 from agents.choices import agent_choices, split
-from agents.train import make_train_chunk, sample_batch, sample_stacked
+from agents.train import make_packed_chunk, make_train_chunk, sample_batch, sample_stacked
 from agents.types import Algorithm
 
 BUILDERS: dict[str, Callable[[Mapping[str, Any], int, int], Algorithm]] = {
@@ -64,17 +64,17 @@ class Agent:
         chunk = make_train_chunk(algorithm.update, self.batch_size, self._sample)
         self._train_chunk = jax.jit(self._counted("train_chunk", chunk), static_argnums=3)
 
+        shared_data = make_packed_chunk(algorithm.update, self.batch_size,
+                                        lambda data, _, key, batch_size: self._sample(data, key, batch_size))
+        stacked_data = make_packed_chunk(algorithm.update, self.batch_size,
+                                         lambda data, member, key, batch_size: sample_stacked(data, *member, key,
+                                                                                              batch_size))
+
         def chunk_many(states, data, keys, n_steps):
-            return jax.vmap(lambda state, key: chunk(state, data, key, n_steps))(states, keys)
+            return shared_data(states, data, jnp.zeros(keys.shape[0], jnp.int32), keys, n_steps)
 
         def chunk_stacked(states, data, datasets, sizes, keys, n_steps):
-            def member(state, dataset, size, key):
-                def sample(data, key, batch_size):
-                    return sample_stacked(data, dataset, size, key, batch_size)
-
-                return make_train_chunk(algorithm.update, self.batch_size, sample)(state, data, key, n_steps)
-
-            return jax.vmap(member)(states, datasets, sizes, keys)
+            return stacked_data(states, data, (datasets, sizes), keys, n_steps)
 
         self._init_many = jax.jit(self._counted("init_many", jax.vmap(algorithm.init)))
         self._train_chunk_many = jax.jit(self._counted("train_chunk_many", chunk_many), static_argnums=3)

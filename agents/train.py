@@ -12,9 +12,10 @@ from collections.abc import Callable
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 from jax import lax
 
-from agents.types import Batch
+from agents.types import Batch, Phases
 
 
 def sample_batch(data: Batch, key: jax.Array, batch_size: int) -> Batch:
@@ -43,3 +44,40 @@ def make_train_chunk(update: Callable, batch_size: int, sample: Callable = sampl
         return state, jax.tree.map(lambda m: m.mean(axis=0), metrics)
 
     return train_chunk
+
+
+def make_packed_chunk(update: Callable, batch_size: int, sample: Callable) -> Callable:
+    """packed_chunk(states, data, members, keys, n_steps) -> (states, metrics): `make_train_chunk`'s chunk
+    for each of K stacked members in one program, member k equal to its own chunk with key keys[k].
+    sample(data, member, key, batch_size) draws a member's batch; `members` (arrays with a leading axis K)
+    holds what it reads of each member (e.g. which stacked dataset).
+
+    The scan over steps runs outside the vmap over members, so that a `Phases` update can choose its phase
+    once for the pack: under vmap, a switch on the members' (batched) step counters runs every phase at every
+    step and selects. When all members are in one phase (members that start together stay in lockstep), that
+    phase alone runs; otherwise each member's is selected, as under a plain vmap.
+    """
+
+    def packed_chunk(states: Any, data: Any, members: Any, keys: jax.Array, n_steps: int):
+        def vmapped(one_update: Callable) -> Callable:
+            def member_step(state, member, step_key):
+                sample_key, update_key = jax.random.split(step_key)
+                return one_update(state, sample(data, member, sample_key, batch_size), update_key)
+
+            return jax.vmap(member_step)
+
+        def step(states, step_keys):
+            if not isinstance(update, Phases):
+                return vmapped(update)(states, members, step_keys)
+            phase = jax.vmap(update.of)(states.hp, states.step)
+            one_phase = [lambda s, k, u=u: vmapped(u)(s, members, k) for u in update.updates]
+            return lax.cond(jnp.all(phase == phase[0]),
+                            lambda s, k: lax.switch(phase[0], one_phase, s, k),
+                            lambda s, k: vmapped(update)(s, members, k),
+                            states, step_keys)
+
+        step_keys = jax.vmap(lambda key: jax.random.split(key, n_steps))(keys)  # (K, n_steps)
+        states, metrics = lax.scan(step, states, jnp.swapaxes(step_keys, 0, 1))
+        return states, jax.tree.map(lambda m: m.mean(axis=0), metrics)
+
+    return packed_chunk

@@ -55,7 +55,8 @@ class Phases(NamedTuple):
     """An update that runs one of several plain updates at each step: updates[of(hp, step)], chosen by a
     traced lax.switch on the step counter, so the step boundaries are numbers in the state, not new
     compilations. Called like any update; agents.flops counts each phase apart, weighted by its share of the
-    steps (XLA would count a switch at its dearest branch).
+    steps (XLA would count a switch at its dearest branch). A pack (agents.train.make_packed_chunk) runs one
+    phase for all its members when they share it.
 
     of(hp, step) -> int32 index into updates; each update has the signature of Algorithm.update.
     """

@@ -66,3 +66,26 @@ def test_init_many_checks_every_member_and_the_key_count():
         agent.init_many(jax.random.split(jax.random.key(0), 2), [hp])
     with pytest.raises(AgentError, match="missing"):
         agent.init_many(jax.random.split(jax.random.key(0), 2), [hp, {"total_steps": 10.0}])
+
+
+@pytest.mark.parametrize("preset, steps", [
+    ("td3_bc", [0, 1, 0]),  # the delayed actor: members at other parities are in other phases
+    ("td3_bc", [1, 1, 1]),  # all in one phase: the pack runs that phase alone
+    ("iql_nonjoint", [48, 50, 52]),  # across the critics -> policy boundary of a 100-step run
+])
+def test_members_in_different_phases_each_equal_their_job_alone(preset, steps):
+    """A Phases update chooses one phase for the pack when all members share it, else each member's own."""
+    config = resolve(preset, SMALL)
+    agent = make_agent(config, OBS, 2)
+    hp = hyperparameters(config, 100)
+    init_keys = jax.random.split(jax.random.key(0), len(steps))
+    chunk_keys = jax.random.split(jax.random.key(1), len(steps))
+    data = dataset()
+    states = agent.init_many(init_keys, [hp] * len(steps))
+    states = states._replace(step=jax.numpy.asarray(steps, states.step.dtype))
+    trained, _ = agent.train_chunk_many(states, data, chunk_keys, 5)
+    for k, step in enumerate(steps):
+        alone = agent.init(init_keys[k], hp)
+        alone, _ = agent.train_chunk(alone._replace(step=jax.numpy.asarray(step, alone.step.dtype)), data,
+                                     chunk_keys[k], 5)
+        assert_trees_close(jax.tree.map(lambda leaf, k=k: leaf[k], trained), alone)
