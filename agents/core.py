@@ -67,8 +67,8 @@ class Agent:
         shared_data = make_packed_chunk(algorithm.update, self.batch_size,
                                         lambda data, _, key, batch_size: self._sample(data, key, batch_size))
         stacked_data = make_packed_chunk(algorithm.update, self.batch_size,
-                                         lambda data, member, key, batch_size: sample_stacked(data, *member, key,
-                                                                                              batch_size))
+                                         lambda data, member, key, batch_size: sample_stacked(
+                                             data, *member, key, batch_size))  # member: (dataset, size)
 
         def chunk_many(states, data, keys, n_steps):
             return shared_data(states, data, jnp.zeros(keys.shape[0], jnp.int32), keys, n_steps)

@@ -31,15 +31,22 @@ def sample_stacked(data: Batch, dataset: jax.Array, size: jax.Array, key: jax.Ar
     return jax.tree.map(lambda column: column[dataset, indices], data)
 
 
+def one_step(update: Callable, sample: Callable, data: Any, batch_size: int) -> Callable:
+    """step(state, step_key) -> (state, metrics): one step of the key schedule above."""
+
+    def step(state: Any, step_key: jax.Array):
+        sample_key, update_key = jax.random.split(step_key)
+        return update(state, sample(data, sample_key, batch_size), update_key)
+
+    return step
+
+
 def make_train_chunk(update: Callable, batch_size: int, sample: Callable = sample_batch) -> Callable:
     """train_chunk(state, data, key, n_steps) -> (state, metrics averaged over the n steps); each step's
     batch is sample(data, key, batch_size)."""
 
     def train_chunk(state: Any, data: Any, key: jax.Array, n_steps: int):
-        def step(state, step_key):
-            sample_key, update_key = jax.random.split(step_key)
-            return update(state, sample(data, sample_key, batch_size), update_key)
-
+        step = one_step(update, sample, data, batch_size)
         state, metrics = lax.scan(step, state, jax.random.split(key, n_steps))
         return state, jax.tree.map(lambda m: m.mean(axis=0), metrics)
 
@@ -61,8 +68,10 @@ def make_packed_chunk(update: Callable, batch_size: int, sample: Callable) -> Ca
     def packed_chunk(states: Any, data: Any, members: Any, keys: jax.Array, n_steps: int):
         def vmapped(one_update: Callable) -> Callable:
             def member_step(state, member, step_key):
-                sample_key, update_key = jax.random.split(step_key)
-                return one_update(state, sample(data, member, sample_key, batch_size), update_key)
+                def member_sample(data, key, batch_size):
+                    return sample(data, member, key, batch_size)
+
+                return one_step(one_update, member_sample, data, batch_size)(state, step_key)
 
             return jax.vmap(member_step)
 
