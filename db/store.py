@@ -17,37 +17,30 @@
 
 `attempts` counts claims: a job runs its first attempt with attempts == 1. `release` (Ctrl-C) gives the job
 back without counting the attempt. Open one Store per process (spawned workers open their own).
+
+Store is this module's queue (planning, claims, leases, a held job's transitions) with two parts of its own:
+db/admin.py (reset, cancel, prune, named locks) and db/results.py (evaluation and checkpoint rows, reads).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Hashable, Iterable, Iterator, Sequence
-from contextlib import AbstractContextManager, contextmanager
+from contextlib import contextmanager
 from datetime import UTC, datetime, timedelta
 
-from sqlalchemy import Connection, Engine, case, delete, exists, func, literal, null, select, update
+from sqlalchemy import Connection, Engine, case, func, literal, null, select, update
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.exc import OperationalError
 
-from db import locks, migrate, packing, planning, progress
+from db import migrate, packing, planning
+from db.admin import Admin
 from db.engine import make_engine, shown, writer
 from db.errors import StoreError
-from db.filters import JobFilter, check_values, conditions, held_by_a_sweep
-from db.records import (
-    Checkpoint,
-    Dropped,
-    Eval,
-    Job,
-    JobSpec,
-    PlanResult,
-    RunningJob,
-    SweepProgress,
-    job_from_row,
-)
-from db.schema import UTCDateTime, checkpoints, evals, jobs
+from db.filters import JobFilter, conditions, held_by_a_sweep
+from db.records import Dropped, Job, JobSpec, PlanResult, job_from_row
+from db.results import Results
+from db.schema import UTCDateTime, jobs
 
-RESETTABLE = ("failed", "diverged", "pruned", "cancelled")  # reset's statuses unless the filter names some
-CANCELLABLE = ("pending", "running")
 # Running implies attempts >= 1 (the claim counted it), so the release cannot go below zero.
 _RELEASED = dict(status="pending", worker=None, lease_expires_at=None, attempts=jobs.c.attempts - 1)
 
@@ -80,7 +73,7 @@ def _not_on(datasets: Sequence[str]) -> list:
     return [jobs.c.dataset.not_in(list(datasets))] if datasets else []
 
 
-class Store:
+class Store(Admin, Results):
     """The queue and results of one database; get one with `open_store(url)`, close it (or use `with`)."""
 
     def __init__(self, engine: Engine, clock: Callable[[], datetime] | None = None):
@@ -357,171 +350,3 @@ class Store:
         )
         with self._write() as connection:
             return connection.execute(statement).rowcount == 1
-
-    def reset(self, filter: JobFilter) -> int:
-        """Matching jobs back to pending from scratch (attempts 0, no error); their evals and checkpoint rows
-        are deleted (checkpoint files are left on disk). Without a status in the filter, only failed,
-        diverged, pruned and cancelled jobs are reset; name 'done' or 'running' to reset those. Returns how many
-        changed: a pending job that never ran (no attempt, no step, no result) is left as it is, not counted."""
-        untouched = (jobs.c.status == "pending") & (jobs.c.attempts == 0) & (jobs.c.steps_done == 0) & (
-            jobs.c.error.is_(None)) & ~exists(select(evals.c.job_id).where(evals.c.job_id == jobs.c.id)) & ~exists(
-            select(checkpoints.c.job_id).where(checkpoints.c.job_id == jobs.c.id))
-        with self._write() as connection:
-            ids = list(
-                connection.execute(
-                    select(jobs.c.id).where(*conditions(connection, filter, RESETTABLE), ~untouched)
-                ).scalars()
-            )
-            for chunk in planning.chunks(ids):
-                connection.execute(delete(evals).where(evals.c.job_id.in_(chunk)))
-                connection.execute(delete(checkpoints).where(checkpoints.c.job_id.in_(chunk)))
-                connection.execute(
-                    update(jobs)
-                    .where(jobs.c.id.in_(chunk))
-                    .values(
-                        status="pending",
-                        attempts=0,
-                        worker=None,
-                        lease_expires_at=None,
-                        heartbeat_at=None,
-                        started_at=None,
-                        finished_at=None,
-                        steps_done=0,
-                        steps_per_sec=None,
-                        error=None,
-                    )
-                )
-        return len(ids)
-
-    def cancel(self, filter: JobFilter) -> int:
-        """Matching pending or running jobs to cancelled (a running one's worker loses it at its next
-        heartbeat). Jobs in other statuses are left alone, whatever the filter says."""
-        now = self._now()
-        with self._write() as connection:
-            terms = conditions(connection, filter)
-            statement = (
-                update(jobs)
-                .where(jobs.c.status.in_(CANCELLABLE), *terms)
-                .values(status="cancelled", finished_at=now, lease_expires_at=None, error="cancelled")
-            )
-            return connection.execute(statement).rowcount
-
-    def lock(self, name: str, wait: bool = True, stop=None) -> AbstractContextManager[bool]:
-        """A lock every process using this database sees, for work that must happen once (see db.locks):
-        `with store.lock("dataset:dmc-cheetah-run") as held:`; held is False only when wait=False and another
-        process holds it, or `stop` (a threading.Event) was set while waiting."""
-        return locks.named_lock(self.engine, name, wait=wait, stop=stop)
-
-    def prune(self, filter: JobFilter, reason: str = "pruned") -> int:
-        """Matching pending or running jobs to pruned, from outside their workers (a tuner stopping a trial
-        early): their eval rows and checkpoints stay. A running one's worker loses the job at its next
-        heartbeat and stops at the end of its chunk without touching it. Other statuses are left alone."""
-        with self._write() as connection:
-            statement = (
-                update(jobs)
-                .where(jobs.c.status.in_(CANCELLABLE), *conditions(connection, filter))
-                .values(status="pruned", finished_at=self._now(), lease_expires_at=None, error=reason)
-            )
-            return connection.execute(statement).rowcount
-
-    # ---- results --------------------------------------------------------------------------------------
-
-    def write_eval(
-        self,
-        job_id: int,
-        step: int,
-        wall_time: float,
-        returns: Sequence[float],
-        normalized_mean: float | None,
-    ) -> bool:
-        """Store one evaluation: every episode's return, their mean and (population) std. Idempotent on
-        (job_id, step): True when written, False when that step was already there (nothing changes)."""
-        row = planning.eval_row(job_id, step, wall_time, returns, normalized_mean)
-        statement = (
-            self._insert(evals)
-            .values(**row)
-            .on_conflict_do_nothing(index_elements=[evals.c.job_id, evals.c.step])
-        )
-        statement = statement.execution_options(preserve_rowcount=True)  # psycopg: rowcount of an INSERT
-        with self._write() as connection:
-            return connection.execute(statement).rowcount == 1
-
-    def evals(self, job_id: int) -> list[Eval]:
-        with self._read() as connection:
-            rows = connection.execute(select(evals).where(evals.c.job_id == job_id).order_by(evals.c.step))
-            return [Eval(**row._mapping) for row in rows]
-
-    def add_checkpoint(self, job_id: int, step: int, path: str) -> None:
-        """Record a checkpoint's path; the same (job_id, step) again replaces the path."""
-        statement = self._insert(checkpoints).values(job_id=job_id, step=int(step), path=str(path))
-        statement = statement.on_conflict_do_update(
-            index_elements=[checkpoints.c.job_id, checkpoints.c.step], set_={"path": str(path)}
-        )
-        with self._write() as connection:
-            connection.execute(statement)
-
-    def remove_checkpoints(self, job_id: int, steps: Iterable[int]) -> int:
-        """Forget the checkpoints of `steps` (their folders were pruned or set aside); returns how many."""
-        steps = [int(step) for step in steps]
-        if not steps:
-            return 0
-        with self._write() as connection:
-            return connection.execute(
-                delete(checkpoints).where(checkpoints.c.job_id == job_id, checkpoints.c.step.in_(steps))
-            ).rowcount
-
-    def checkpoints(self, job_id: int) -> list[Checkpoint]:
-        """The job's checkpoints, oldest step first."""
-        with self._read() as connection:
-            rows = connection.execute(
-                select(checkpoints.c.step, checkpoints.c.path)
-                .where(checkpoints.c.job_id == job_id)
-                .order_by(checkpoints.c.step)
-            )
-            return [Checkpoint(step, path) for step, path in rows]
-
-    # ---- reading (queries in db/progress.py) -----------------------------------------------------------
-
-    def counts(self, sweep: str | None = None) -> dict[str, int]:
-        """Jobs per status (every status present, zeros included), over one sweep or all jobs."""
-        with self._read() as connection:
-            return progress.counts(connection, JobFilter(sweep=sweep))
-
-    def pending_count(self, filter: JobFilter | None = None) -> int:
-        """How many matching jobs are pending and held by a planned sweep: the ones a worker may claim."""
-        with self._read() as connection:
-            return progress.counts(connection, filter, held=True)["pending"]
-
-    def check_filter(self, filter: JobFilter) -> None:
-        """FilterError for a value no job in the database has (see db.filters.check_values)."""
-        with self._read() as connection:
-            check_values(connection, filter)
-
-    def running_count(self, filter: JobFilter | None = None) -> int:
-        """How many matching jobs are running (leased to some worker, its lease maybe expired)."""
-        with self._read() as connection:
-            return progress.counts(connection, filter)["running"]
-
-    def jobs(self, filter: JobFilter | None = None) -> list[Job]:
-        """Matching jobs, by id."""
-        with self._read() as connection:
-            return progress.jobs_matching(connection, filter)
-
-    def job(self, job_id: int) -> Job | None:
-        found = self.jobs(JobFilter(job_ids=[job_id]))
-        return found[0] if found else None
-
-    def count_worker_jobs(self, worker: str) -> int:
-        """Jobs whose latest attempt `worker` ran to an end: done, failed, diverged or pruned."""
-        with self._read() as connection:
-            return progress.count_worker_jobs(connection, worker)
-
-    def running_jobs(self, workers: Sequence[str], sweep: str | None = None) -> list[RunningJob]:
-        """What each of `workers` is running now, with its latest evaluation's mean return."""
-        with self._read() as connection:
-            return progress.running_jobs(connection, workers, sweep)
-
-    def sweep_progress(self, sweep: str | None = None) -> list[SweepProgress]:
-        """Per sweep (or just `sweep`): jobs per status, summed steps/s of its running jobs, steps left."""
-        with self._read() as connection:
-            return progress.sweep_progress(connection, sweep)

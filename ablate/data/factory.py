@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from ablate.data import local
+from ablate.data.generator_files import jsonable, load_replay, load_state, read_json, save_replay, save_state
 from ablate.data.names import LEVELS, DatasetName, parse_task, source_of
 from ablate.data.progress import Progress
 from ablate.envs.lockstep import Episode, Evaluator, episode_seed
@@ -217,14 +218,14 @@ class _Generated:
         self.sac_config = resolve("sac", generator.sac)
         folder = local.generator_dir(task)
         info_file = folder / "generator.json"
-        recorded = _read_json(info_file)
-        wanted = {"seed": seed, "generator": _jsonable(asdict(generator)), "sac": _jsonable(self.sac_config)}
+        recorded = read_json(info_file)
+        wanted = {"seed": seed, "generator": jsonable(asdict(generator)), "sac": jsonable(self.sac_config)}
         if recorded and not force and all(recorded.get(k) == v for k, v in wanted.items()):
             log(f"{task.scheme}:{task.target}: reusing the SAC run in {folder}")
             self.info = recorded
-            self.states = {level: _load_state(folder / f"{level}.msgpack", self._template())
+            self.states = {level: load_state(folder / f"{level}.msgpack", self._template())
                            for level in POLICY_LEVELS}
-            self.replay, self.replay_done_at = _load_replay(folder / "replay.npz")
+            self.replay, self.replay_done_at = load_replay(folder / "replay.npz")
             return
         if recorded and not force:
             raise UserError(f"{task.scheme}:{task.target}: its datasets were made with seed {recorded.get('seed')} "
@@ -279,8 +280,8 @@ class _Generated:
                      "train_seconds": round(trained_seconds, 1)}
         folder.mkdir(parents=True, exist_ok=True)
         for level in POLICY_LEVELS:
-            _save_state(folder / f"{level}.msgpack", self.states[level])
-        _save_replay(folder / "replay.npz", self.replay, self.replay_done_at)
+            save_state(folder / f"{level}.msgpack", self.states[level])
+        save_replay(folder / "replay.npz", self.replay, self.replay_done_at)
         (folder / "generator.json").write_text(json.dumps(self.info, indent=1))
         log(f"SAC on {self.env_id}: {trained_seconds:.0f} s; random {random_return:.1f}, medium "
             f"{medium.mean_return:.1f} (step {medium.step}), expert {expert_return:.1f} (step {expert.step})")
@@ -384,54 +385,3 @@ def read_episodes(data_path: Path) -> list[Episode]:
     return [Episode(np.asarray(e.observations, np.float32), np.asarray(e.actions, np.float32),
                     np.asarray(e.rewards, np.float32), bool(e.terminations[-1]), bool(e.truncations[-1]), 0)
             for e in dataset.iterate_episodes()]
-
-
-def _save_state(path: Path, state) -> None:
-    from flax import serialization
-
-    path.write_bytes(serialization.to_bytes(state))
-
-
-def _load_state(path: Path, template):
-    from flax import serialization
-
-    try:
-        return serialization.from_bytes(template, path.read_bytes())
-    except (OSError, ValueError, KeyError) as error:
-        raise UserError(f"{path}: cannot restore the SAC snapshot ({error}); remake with --force") from None
-
-
-def _save_replay(path: Path, episodes: list[Episode], done_at: np.ndarray) -> None:
-    np.savez(path, observations=np.concatenate([e.observations for e in episodes]),
-             actions=np.concatenate([e.actions for e in episodes]),
-             rewards=np.concatenate([e.rewards for e in episodes]),
-             lengths=np.array([len(e) for e in episodes]), terminated=np.array([e.terminated for e in episodes]),
-             truncated=np.array([e.truncated for e in episodes]), seeds=np.array([e.seed for e in episodes]),
-             done_at=done_at)
-
-
-def _load_replay(path: Path) -> tuple[list[Episode], np.ndarray]:
-    try:
-        data = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as error:
-        raise UserError(f"{path}: cannot read the replay buffer ({error}); remake with --force") from None
-    episodes, obs_at, step_at = [], 0, 0
-    for length, terminated, truncated, seed in zip(data["lengths"], data["terminated"], data["truncated"],
-                                                   data["seeds"], strict=True):
-        episodes.append(Episode(data["observations"][obs_at: obs_at + length + 1],
-                                data["actions"][step_at: step_at + length], data["rewards"][step_at: step_at + length],
-                                bool(terminated), bool(truncated), int(seed)))
-        obs_at += length + 1
-        step_at += length
-    return episodes, data["done_at"]
-
-
-def _read_json(path: Path) -> dict | None:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-
-
-def _jsonable(value):
-    return json.loads(json.dumps(value))
