@@ -9,6 +9,7 @@ import typer
 
 from ablate.cli import submit as submit_cli
 from ablate.cli._filters import DB_OPTION
+from ablate.cli.run import MIRROR_HELP
 from ablate.errors import UserError
 
 ORDER = 25
@@ -56,6 +57,9 @@ def tune(
                                       "best trial (its baseline: block) to this path."),
     dry_run: bool = typer.Option(False, "--dry-run", help="Check the file (and the study it resumes, if any) and "
                                  "show what would be searched; train and write nothing."),
+    mirror: list[str] | None = typer.Option(None, "--mirror", metavar="tensorboard[:DIR]|wandb[:PROJECT]",
+                                            help=MIRROR_HELP + " With --slurm a DIR must be on storage every "
+                                            "node sees."),
 ) -> None:
     """Tune a baseline with Optuna: trials are jobs in the database, pruned on their evaluations.
 
@@ -68,6 +72,7 @@ def tune(
     ablate tune FILE --workers 0 --pending 32 and beside it ablate submit --slurm --workers 32 --sweep STUDY.
     """
     from ablate.cli.plan import read_sweep
+    from ablate.mirror import parse_mirrors
     from ablate.settings import db_url, home
     from ablate.tune.spec import build_tune
 
@@ -88,6 +93,11 @@ def tune(
         raise UserError("--write needs --best (it writes the best trial's baseline)")
     if dry_run and best:
         raise UserError("--dry-run checks a study before it runs; --best trains nothing already, drop one of them")
+    mirrors = tuple(spec.argument() for spec in parse_mirrors(mirror))
+    if mirrors and (best or (workers == 0 and not slurm)):
+        raise UserError("--mirror is for the workers this command starts: "
+                        + ("--best trains nothing" if best else "with --workers 0, give --mirror to the workers "
+                           "elsewhere (ablate submit --mirror, ablate worker --mirror)"))
     spec = build_tune(read_sweep(file), str(file), metric)
     url = db_url(db)
     array = None
@@ -98,7 +108,7 @@ def tune(
             "slurm", workers, url, spec.name, None, lease, partition=partition, time=time_limit,
             cpus_per_worker=cpus_per_worker, gpus_per_worker=gpus_per_worker, mem=mem, account=account, qos=qos,
             constraint=constraint, exclude=exclude, gpu_type=gpu_type, sbatch=sbatch, setup=setup, venv=venv,
-            compile_cache=compile_cache, signal_delay_s=signal_delay, pack=pack), dry_run)
+            compile_cache=compile_cache, signal_delay_s=signal_delay, pack=pack, mirrors=mirrors), dry_run)
     if dry_run:
         _dry_run(spec, url, trials or spec.file.trials)
         if array is not None:
@@ -110,7 +120,8 @@ def tune(
         _best(spec, url, write)
     else:
         home()
-        code = _tune(spec, url, trials or spec.file.trials, 0 if slurm else workers, pending or workers, lease, array)
+        code = _tune(spec, url, trials or spec.file.trials, 0 if slurm else workers, pending or workers, lease, array,
+                     mirrors)
         if code:
             raise typer.Exit(code)
 
@@ -137,7 +148,8 @@ def _array_plan(request, dry_run: bool):
     return plan if dry_run else cluster.plan(request, dry_run=False)
 
 
-def _tune(spec, url: str, trials: int, workers: int, pending: int, lease: float, array=None) -> int:
+def _tune(spec, url: str, trials: int, workers: int, pending: int, lease: float, array=None,
+          mirrors: tuple[str, ...] = ()) -> int:
     from ablate.plan.summary import count_text
     from ablate.progress import summary_line
     from ablate.tune.driver import Tuner, run
@@ -160,7 +172,9 @@ def _tune(spec, url: str, trials: int, workers: int, pending: int, lease: float,
                    f"(optuna-dashboard {dashboard_target(url)})")
         if array is not None:
             _submit_array(tuner, store, array)
-        code = run(tuner, url, workers, lease)
+        for value in mirrors:
+            typer.echo(f"mirroring to {value.replace(':', ' ', 1)}")
+        code = run(tuner, url, workers, lease, mirrors=mirrors)
         counts: dict[str, int] = {}
         for trial in tuner.started():
             counts[trial.state.name.lower()] = counts.get(trial.state.name.lower(), 0) + 1

@@ -76,7 +76,7 @@ class Mirror(NoMirror):
                 if scalars is None:
                     scalars = _scalars(returns, normalized, losses())
                 sink.log(handle, step, scalars)
-                _write_ledger(ledger, step)
+                _write_ledger(ledger, step, self._runs[job.id].run_id)
                 self._open[sink.kind, job.id] = handle, ledger, step
 
     def ended(self, job_id: int, outcome) -> None:
@@ -155,8 +155,8 @@ def _read_ledger(path: Path) -> int:
         return -1
 
 
-def _write_ledger(path: Path, step: int) -> None:
+def _write_ledger(path: Path, step: int, run_id: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     temporary = path.with_name(f".{path.name}.{os.getpid()}")
-    temporary.write_text(json.dumps({"step": int(step)}))
+    temporary.write_text(json.dumps({"step": int(step), "run": run_id}))
     os.replace(temporary, path)

@@ -1,9 +1,14 @@
 """TensorBoard event files (tensorboardX's writer: no TensorFlow, no torch): one run folder per job,
 DIR/sweep/variant/dataset/seedN, with the job's configuration as the run's hparams. Open with
-`tensorboard --logdir DIR`."""
+`tensorboard --logdir DIR`.
+
+A folder belongs to the first run (job of one database) that mirrors into it: its ledger names that run. Another
+job with the same name (another database, or the sweep planned again after a reset) gets the folder
+seedN-<its run id's key and job>, so two runs never share event files or a ledger."""
 
 from __future__ import annotations
 
+import json
 import os
 import time
 from collections.abc import Mapping
@@ -26,7 +31,13 @@ class TensorBoardSink:
         self._writer = SummaryWriter
 
     def folder(self, run: RunInfo) -> Path:
-        return self.root.joinpath(*run.path_parts())
+        """The run's folder: the named one if it is free or already this run's, else one its id names."""
+        named = self.root.joinpath(*run.path_parts())
+        if _claim(named / LEDGER, run.run_id):
+            return named
+        own = named.with_name(f"{named.name}-{run.run_id.removeprefix('ablate-')}")
+        _claim(own / LEDGER, run.run_id)
+        return own
 
     def ledger(self, run: RunInfo) -> Path:
         return self.folder(run) / LEDGER
@@ -49,3 +60,21 @@ class TensorBoardSink:
 
     def close(self, writer, outcome: str) -> None:
         writer.close()
+
+
+def _claim(ledger: Path, run_id: str) -> bool:
+    """Whether the folder of `ledger` is `run_id`'s: made for it now (created exclusively, so of two workers
+    racing for one folder exactly one gets it), or its ledger already names it. A ledger that names no run
+    (written before ledgers named theirs) counts as the run's own."""
+    ledger.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        with open(ledger, "x") as file:
+            json.dump({"step": -1, "run": run_id}, file)
+        return True
+    except FileExistsError:
+        pass
+    try:
+        owner = json.loads(ledger.read_text()).get("run", run_id)
+    except (OSError, ValueError, AttributeError):
+        owner = run_id  # unreadable: as before, the observer treats it as holding no step
+    return owner == run_id

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+from db import open_store
 from tests.ablate.cluster.helpers import submit, task_logs, task_of
 from tests.ablate.run.helpers import ablate, finish, jobs, wait_until
 
@@ -90,8 +91,9 @@ def test_a_tuner_without_workers_and_a_slurm_array_finish_a_study_and_no_command
 def test_tune_slurm_submits_the_studys_array_itself_and_both_tasks_train_its_trials_to_the_end(
         slurm, pg_url, tmp_path, home, hopper_file):
     (tmp_path / "tune.yaml").write_text(TUNE.format(dataset=hopper_file).replace("lr-slurm", "lr-one"))
-    code, output = finish(ablate("tune", str(tmp_path / "tune.yaml"), "--slurm", "--workers", "2", "--db", pg_url),
-                          timeout=600)
+    runs = tmp_path / "runs"
+    code, output = finish(ablate("tune", str(tmp_path / "tune.yaml"), "--slurm", "--workers", "2", "--db", pg_url,
+                                 "--mirror", f"tensorboard:{runs}"), timeout=600)
     assert code == 0, output
     assert "2 jobs kept pending for the Slurm array's 2 tasks of 1 worker" in output
     array = re.search(r"^submitted array (\d+): 2 tasks of 1 worker .* in sweep 'lr-one'$", output, re.M)
@@ -102,3 +104,12 @@ def test_tune_slurm_submits_the_studys_array_itself_and_both_tasks_train_its_tri
     assert {task_of(job.worker) for job in finished} == {f"{array[1]}_0", f"{array[1]}_1"}  # both stayed busy
     wait_until(lambda: not any(task.startswith(f"{array[1]}_") for task in slurm.jobs()), timeout=120,
                what="the array's tasks to end with the study")
+    # the array's workers mirrored every trial's jobs (make setup installs the tensorboard extra)
+    from tests.ablate.mirror.readers import tensorboard_hparams, tensorboard_scalars
+
+    folders = {tensorboard_hparams(event.parent)["job_id"]: event.parent for event in runs.rglob("*tfevents*")}
+    assert sorted(folders) == sorted(job.id for job in finished)
+    with open_store(pg_url) as store:
+        for job in finished:
+            steps = [row.step for row in store.evals(job.id)]
+            assert [step for step, _ in tensorboard_scalars(folders[job.id])["eval/return_mean"]] == steps

@@ -79,3 +79,18 @@ def test_submit_passes_the_mirrors_to_its_tasks_workers_and_refuses_a_bad_one(pl
     assert_refused(["submit", "--local", "1", "--db", planned, "--mirror", "tensorbaord"],
                    "--mirror 'tensorbaord': not a mirror (did you mean 'tensorboard'?); use tensorboard[:DIR] or "
                    "wandb[:PROJECT]", capsys, tmp_path, "a.db*")
+
+
+def test_tune_checks_its_mirrors_and_refuses_one_for_workers_it_does_not_start(planned, hopper_file, tmp_path, capsys):
+    from tests.ablate.tune.test_tune_run import write_tune
+
+    tune_file = write_tune(tmp_path, hopper_file)
+    assert_refused(["tune", str(tune_file), "--db", planned, "--mirror", "tensorbord"],
+                   "--mirror 'tensorbord': not a mirror (did you mean 'tensorboard'?); use tensorboard[:DIR] or "
+                   "wandb[:PROJECT]", capsys, tmp_path, "a.db*")
+    assert_refused(["tune", str(tune_file), "--db", planned, "--workers", "0", "--pending", "2", "--mirror", "wandb"],
+                   "--mirror is for the workers this command starts: with --workers 0, give --mirror to the workers "
+                   "elsewhere (ablate submit --mirror, ablate worker --mirror)", capsys, tmp_path, "a.db*")
+    assert_refused(["tune", str(tune_file), "--db", planned, "--best", "--mirror", "wandb"],
+                   "--mirror is for the workers this command starts: --best trains nothing", capsys, tmp_path, "a.db*")
+    assert not list(tmp_path.glob("a.db.optuna*"))

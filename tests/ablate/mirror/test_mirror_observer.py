@@ -52,6 +52,34 @@ def test_tensorboard_a_resumed_job_adds_only_later_points_and_a_replayed_chunk_n
     assert lines == []
 
 
+def test_tensorboard_two_databases_with_one_sweep_mirror_into_one_folder_each_in_its_own_run(planned, tmp_path,
+                                                                                            hopper_file):
+    """The same sweep planned into a second database names its job's run as the first's: it gets a folder of
+    its own (its run id's), not the first's ledger, so neither loses a point to the other."""
+    pytest.importorskip("tensorboard")
+    store, job, config = planned
+    other = tmp_path / "other"
+    other.mkdir()
+    url = f"sqlite:///{other / 'b.db'}"
+    plan(write_sweep(other, hopper_file), url)
+    [second_job] = jobs(url)
+    runs, lines = tmp_path / "runs", []
+    with open_store(url) as second_store:
+        first = open_mirror([f"tensorboard:{runs}"], store.engine, "t", lines.append)
+        second = open_mirror([f"tensorboard:{runs}"], second_store.engine, "t", lines.append)
+        for step in (100, 200):
+            evaluate(first, job, config, step, 1.0)
+            evaluate(second, second_job, JobConfig.parse(second_job.config), step, 5.0)
+        first.ended(job.id, Result("done", 200))
+        second.ended(second_job.id, Result("done", 200))
+    named = runs / "t" / "bc" / "d4rl:hopper-random-v2" / "seed0"
+    [own] = [folder for folder in named.parent.iterdir() if folder != named]
+    assert own.name.startswith("seed0-") and own.name.endswith(f"-{second_job.id}")
+    assert tensorboard_scalars(named)["eval/return_mean"] == [(100, 2.0), (200, 2.0)]
+    assert tensorboard_scalars(own)["eval/return_mean"] == [(100, 6.0), (200, 6.0)]
+    assert lines == []
+
+
 def test_wandb_a_resumed_job_continues_its_run_id_with_only_later_points(planned, tmp_path, monkeypatch):
     pytest.importorskip("wandb")
     monkeypatch.setenv("WANDB_MODE", "offline")

@@ -82,3 +82,23 @@ def test_submit_local_workers_mirror_their_jobs_too(tmp_path, home, hopper_file)
     finally:
         for pid in pids.split(", "):
             kill_tree(int(pid))
+
+
+@pytest.mark.slow
+def test_a_tuned_studys_workers_mirror_every_trials_jobs(tmp_path, home, hopper_file):
+    from tests.ablate.tune.test_tune_run import write_tune
+
+    url = f"sqlite:///{tmp_path / 'a.db'}"
+    runs = tmp_path / "runs"
+    code, output = finish(ablate("tune", str(write_tune(tmp_path, hopper_file)), "--trials", "1", "--workers", "1",
+                                 "--db", url, "--mirror", f"tensorboard:{runs}"), timeout=600)
+    assert code == 0, output
+    assert f"mirroring to tensorboard {runs}" in output
+    trial_jobs = jobs(url)
+    assert len(trial_jobs) == 2 and {job.status for job in trial_jobs} == {"done"}
+    for job in trial_jobs:
+        with open_store(url) as store:
+            rows = store.evals(job.id)
+        [folder] = runs.glob(f"bc-lr/*/d4rl:hopper-random-v2/seed{job.seed}")
+        scalars = tensorboard_scalars(folder)
+        assert scalars["eval/return_mean"] == [(row.step, pytest.approx(row.return_mean, rel=1e-6)) for row in rows]
