@@ -1,8 +1,9 @@
 """MuZero Unplugged, trained on the small real offline dataset (InvertedPendulum-v5, see offline_pendulum: a
 replay-style mixture of a noisy controller, the controller with random actions, and a random policy), acts by
 search and balances the pole clearly longer than the random policy does, and acting by search scores at least
-as well as acting by the policy alone (random: ~5 steps; the preset, 3000 steps, seeds 0, 1, 2: by search 48,
-73, 83, by the policy 51, 87, 61; the search before muzero.completion existed: 23, 29, 20)."""
+as well as acting by the policy alone (random: ~5 steps; the preset, 3000 steps, seeds 0, 1, 2: by search 27,
+43, 108, by the policy 22, 47, 39; the search before muzero.completion existed: 23, 29, 20). Over 32 seeds and
+against the same search through mctx: muzero_learning_check.py, docs/PERFORMANCE.md."""
 
 import jax
 import jax.numpy as jnp
