@@ -63,18 +63,18 @@ class TensorBoardSink:
 
 
 def _claim(ledger: Path, run_id: str) -> bool:
-    """Whether the folder of `ledger` is `run_id`'s: made for it now (created exclusively, so of two workers
-    racing for one folder exactly one gets it), or its ledger already names it. A ledger that names no run
-    (written before ledgers named theirs) counts as the run's own."""
+    """Whether the folder of `ledger` is `run_id`'s: made for it now (the ledger created exclusively, so of two
+    workers racing for one folder exactly one gets it), or its ledger already names it. A ledger that names no
+    run (written before ledgers named theirs) counts as the run's own; one that cannot be read (a claim being
+    written this instant) as another's."""
     ledger.parent.mkdir(parents=True, exist_ok=True)
     try:
         with open(ledger, "x") as file:
-            json.dump({"step": -1, "run": run_id}, file)
+            file.write(json.dumps({"step": -1, "run": run_id}))
         return True
     except FileExistsError:
         pass
     try:
-        owner = json.loads(ledger.read_text()).get("run", run_id)
+        return json.loads(ledger.read_text()).get("run", run_id) == run_id
     except (OSError, ValueError, AttributeError):
-        owner = run_id  # unreadable: as before, the observer treats it as holding no step
-    return owner == run_id
+        return False
