@@ -72,7 +72,7 @@ def tune(
     ablate tune FILE --workers 0 --pending 32 and beside it ablate submit --slurm --workers 32 --sweep STUDY.
     """
     from ablate.cli.plan import read_sweep
-    from ablate.mirror import parse_mirrors
+    from ablate.mirror import mirror_arguments, parse_mirrors
     from ablate.settings import db_url, home
     from ablate.tune.spec import build_tune
 
@@ -93,7 +93,7 @@ def tune(
         raise UserError("--write needs --best (it writes the best trial's baseline)")
     if dry_run and best:
         raise UserError("--dry-run checks a study before it runs; --best trains nothing already, drop one of them")
-    mirrors = tuple(spec.argument() for spec in parse_mirrors(mirror))
+    mirrors = parse_mirrors(mirror)
     if mirrors and (best or (workers == 0 and not slurm)):
         raise UserError("--mirror is for the workers this command starts: "
                         + ("--best trains nothing" if best else "with --workers 0, give --mirror to the workers "
@@ -108,7 +108,8 @@ def tune(
             "slurm", workers, url, spec.name, None, lease, partition=partition, time=time_limit,
             cpus_per_worker=cpus_per_worker, gpus_per_worker=gpus_per_worker, mem=mem, account=account, qos=qos,
             constraint=constraint, exclude=exclude, gpu_type=gpu_type, sbatch=sbatch, setup=setup, venv=venv,
-            compile_cache=compile_cache, signal_delay_s=signal_delay, pack=pack, mirrors=mirrors), dry_run)
+            compile_cache=compile_cache, signal_delay_s=signal_delay, pack=pack,
+            mirrors=tuple(mirrored.argument() for mirrored in mirrors)), dry_run)
     if dry_run:
         _dry_run(spec, url, trials or spec.file.trials)
         if array is not None:
@@ -120,8 +121,10 @@ def tune(
         _best(spec, url, write)
     else:
         home()
+        for mirrored in mirrors:
+            typer.echo(f"mirroring to {mirrored.kind} {mirrored.target}")
         code = _tune(spec, url, trials or spec.file.trials, 0 if slurm else workers, pending or workers, lease, array,
-                     mirrors)
+                     mirror_arguments(mirrors))
         if code:
             raise typer.Exit(code)
 
@@ -149,7 +152,7 @@ def _array_plan(request, dry_run: bool):
 
 
 def _tune(spec, url: str, trials: int, workers: int, pending: int, lease: float, array=None,
-          mirrors: tuple[str, ...] = ()) -> int:
+          worker_args: list[str] | None = None) -> int:
     from ablate.plan.summary import count_text
     from ablate.progress import summary_line
     from ablate.tune.driver import Tuner, run
@@ -172,9 +175,7 @@ def _tune(spec, url: str, trials: int, workers: int, pending: int, lease: float,
                    f"(optuna-dashboard {dashboard_target(url)})")
         if array is not None:
             _submit_array(tuner, store, array)
-        for value in mirrors:
-            typer.echo(f"mirroring to {value.replace(':', ' ', 1)}")
-        code = run(tuner, url, workers, lease, mirrors=mirrors)
+        code = run(tuner, url, workers, lease, worker_args=worker_args or [])
         counts: dict[str, int] = {}
         for trial in tuner.started():
             counts[trial.state.name.lower()] = counts.get(trial.state.name.lower(), 0) + 1

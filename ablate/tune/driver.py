@@ -260,13 +260,12 @@ class _Ticking:
 
 
 def run(tuner: Tuner, db_url: str, workers: int, lease: float, poll_seconds: float = 2.0,
-        mirrors: tuple[str, ...] = ()) -> int:
+        worker_args: list[str] | None = None) -> int:
     """Drive the study to its end with a local pool of `workers` (0: the jobs are trained elsewhere, by
-    `ablate submit` or `ablate worker`), each mirroring to `mirrors` (--mirror values); returns the exit code
+    `ablate submit` or `ablate worker`), each started with `worker_args` too (its --mirror flags); returns the exit code
     (130: interrupted, 1: workers kept dying, the disk is full, or too many trials failed)."""
     name = tuner.tune.name
-    filter_args = ["--sweep", name] + [part for value in mirrors for part in ("--mirror", value)]
-    options = PoolOptions(workers=workers, filter_args=filter_args, lease_seconds=lease)
+    options = PoolOptions(workers=workers, filter_args=["--sweep", name, *(worker_args or [])], lease_seconds=lease)
     ticking = None
     try:
         while not tuner.tick():
